@@ -397,3 +397,54 @@ def filtfilt(sos: FloatArray, x: FloatArray) -> FloatArray:
 
     y = one_pass(one_pass(ext)[::-1])[::-1]
     return y[pad : pad + v.shape[0]]
+
+
+
+def state_space(tf: ZPK) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """A real state-space realisation of a proper transfer function.
+
+    With distinct real poles (every vestibular model here) the realisation is modal: ``A`` is
+    diagonal and each mode's input and output gains are balanced (``|B_i| = |C_i|``), which keeps
+    optimisation problems built on it well scaled. Otherwise the controllable canonical form.
+
+    Parameters
+    ----------
+    tf : ZPK
+        Continuous transfer function.
+
+    Returns
+    -------
+    A : (n, n) ndarray
+    B : (n,) ndarray
+    C : (n,) ndarray
+    D : float
+        ``H(s) = C (sI - A)^-1 B + D``.
+    """
+    p = tf.poles
+    n = p.size
+    D = float(np.real(tf.gain)) if tf.zeros.size == n else 0.0
+    real = np.all(np.abs(np.imag(p)) < 1e-12 * np.maximum(1.0, np.abs(p)))
+    distinct = n < 2 or np.min(np.abs(np.subtract.outer(p, p))[~np.eye(n, dtype=bool)]) > 1e-9 * np.max(np.abs(p))
+    if n and real and distinct:
+        pr = np.real(p)
+        # Residues of H(s) - D at each pole.
+        res = np.empty(n)
+        for i in range(n):
+            others = np.delete(p, i)
+            num = tf.gain * np.prod(p[i] - tf.zeros) if tf.zeros.size else tf.gain
+            res[i] = float(np.real(num / np.prod(p[i] - others)))
+        scale = np.sqrt(np.abs(res))
+        scale[scale == 0.0] = 1.0
+        return np.diag(pr), scale, res / scale, D
+    den = np.real(np.poly(p))
+    num = np.real(tf.gain * np.poly(tf.zeros)) if tf.zeros.size else np.array([tf.gain])
+    num = np.concatenate([np.zeros(n + 1 - num.size), num])
+    rest = num[1:] - num[0] * den[1:]  # strictly proper part, highest power first
+    A = np.zeros((n, n))
+    if n:
+        A[:-1, 1:] = np.eye(n - 1)
+        A[-1, :] = -den[1:][::-1]
+    B = np.zeros(n)
+    if n:
+        B[-1] = 1.0
+    return A, B, rest[::-1].copy(), float(num[0])

@@ -79,6 +79,9 @@ class CueingRun:
         The tilt-coordination part of roll and pitch (the channel whose rate is limited).
     parameters : dict
         The parameters the run used (for manifests and reports).
+    actual_poses : (n, 6) ndarray or None
+        Poses the simulated platform reached (platform model), when the run went through one;
+        the head motion and ``s_sim`` are then those of these poses.
     """
 
     algorithm: str
@@ -92,6 +95,7 @@ class CueingRun:
     s_sim: FloatArray
     tilt_rad: FloatArray
     parameters: dict[str, object] = field(default_factory=dict)
+    actual_poses: FloatArray | None = None
 
 
 def head_motion(time_s: FloatArray, attitude_rad: FloatArray, acceleration_m_s2: FloatArray,
@@ -181,9 +185,7 @@ def simulator_sensor_states(run_time_s: FloatArray, attitude_rad: FloatArray, ac
 
 
 def run_poses(run: CueingRun, setup: SimulatorSetup) -> FloatArray:
-    """Top-platform poses of a run.
-
-    ``t_P = t_home + R_home c + x - R c``, ``R = R_rel R_home``.
+    """Top-platform poses of a run (:func:`centre_poses` of its position and attitude).
 
     Parameters
     ----------
@@ -197,13 +199,35 @@ def run_poses(run: CueingRun, setup: SimulatorSetup) -> FloatArray:
     poses : (n, 6) ndarray
         Poses [m, m, m, rad, rad, rad].
     """
+    return centre_poses(run.position_m, run.attitude_rad, setup)
+
+
+def centre_poses(position_m: FloatArray, attitude_rad: FloatArray, setup: SimulatorSetup) -> FloatArray:
+    """Top-platform poses from the rotation centre's displacement and the attitude about it.
+
+    ``t_P = t_home + R_home c + x - R c``, ``R = R_rel R_home``.
+
+    Parameters
+    ----------
+    position_m : (n, 3) ndarray
+        Displacement of the rotation centre from neutral, base frame [m].
+    attitude_rad : (n, 3) ndarray
+        Roll, pitch, yaw relative to neutral [rad].
+    setup : SimulatorSetup
+        Neutral pose and rotation centre.
+
+    Returns
+    -------
+    poses : (n, 6) ndarray
+        Poses [m, m, m, rad, rad, rad].
+    """
     from kinematics.rotation import matrix_to_rpy
 
     home = setup.home_pose
     R_home = rpy_to_matrix(home[None, 3:])[0]
-    R = rpy_to_matrix(run.attitude_rad) @ R_home
+    R = rpy_to_matrix(attitude_rad) @ R_home
     c = setup.rotation_centre_m
-    t = home[:3] + R_home @ c + run.position_m - R @ c
+    t = home[:3] + R_home @ c + position_m - R @ c
     return np.concatenate([t, matrix_to_rpy(R)], axis=1)
 
 

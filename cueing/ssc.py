@@ -31,16 +31,34 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cueing.filters import SosState, discretize, second_order_highpass, second_order_lowpass
 from cueing.motion import VehicleMotion
-from cueing.simulator import CueingRun, SimulatorSetup, simulator_sensor_states
+from cueing.simulator import (
+    CueingRun,
+    SimulatorSetup,
+    centre_poses,
+    pose_head_motion,
+    simulator_sensor_states,
+)
 from cueing.vestibular import GRAVITY_M_S2, SensorStepper, VestibularModel, sensor_states
+from kinematics import rpy_to_matrix
 
 FloatArray = NDArray[np.float64]
+
+
+class Plant(Protocol):
+    """The controlled platform, stepped at the cueing rate (cascade loops)."""
+
+    def reset(self) -> None:
+        """Back to the neutral pose at rest."""
+
+    def step(self, pose: FloatArray) -> FloatArray:
+        """Command a pose for the next period; return the pose reached at its end."""
 
 
 @dataclass(frozen=True)
@@ -98,8 +116,14 @@ class SSCParams:
 
 
 def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: SimulatorSetup,
-                            model: VestibularModel) -> CueingRun:
-    """Run the Sensor-State Controller (split loops) on a uniformly sampled head motion.
+                            model: VestibularModel, plant: Plant | None = None) -> CueingRun:
+    """Run the Sensor-State Controller on a uniformly sampled head motion.
+
+    Split loops (the default) close the loop on the commanded motion, as if the platform were
+    ideal. Cascade loops (``plant`` given, the thesis's third configuration) close it on the
+    platform's actual motion: each commanded pose goes to the plant, and the simulator
+    sensor-state is computed from the poses it reaches (head position differenced twice, body
+    rate from successive attitudes), which adds the servo lag and a sample of estimation delay.
 
     Parameters
     ----------
@@ -111,11 +135,14 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         Head and rotation centre on the platform.
     model : VestibularModel
         Vestibular model, used inside the loop and for the reported sensor-states.
+    plant : Plant, optional
+        The controlled platform for cascade loops.
 
     Returns
     -------
     run : CueingRun
-        Commanded motion and sensor-states.
+        Commanded motion and sensor-states; in cascade loops the head motion and simulator
+        sensor-states are those of the actual poses (``actual_poses``).
     """
     dt = motion.dt_s
     t = motion.time_s
@@ -156,6 +183,12 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
     hf_rate = [0.0, 0.0, 0.0]
     w_prev = [0.0, 0.0, 0.0]
     e_lp_prev = [0.0, 0.0]
+    actual = np.empty((n, 6))
+    if plant is not None:
+        plant.reset()
+        R_prev = rpy_to_matrix(setup.home_pose[None, 3:])[0]
+        h0 = setup.home_pose[:3] + R_prev @ setup.head_m
+        hp_prev = (h0, h0)
     for k in range(n):
         roll = tilt[0] + hf[0]
         pitch = tilt[1] + hf[1]
@@ -189,6 +222,20 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         bx = r00 * wx + r10 * wy + r20 * wzz
         by = r01 * wx + r11 * wy + r21 * wzz
         bz = r02 * wx + r12 * wy + r22 * wzz
+        if plant is not None:
+            # Cascade loops: what the platform actually did, estimated from the poses it reached.
+            cmd = centre_poses(np.array([x]), np.array([[roll, pitch, yaw]]), setup)[0]
+            reached = plant.step(cmd)
+            actual[k] = reached
+            Ra = rpy_to_matrix(reached[None, 3:])[0]
+            hp = reached[:3] + Ra @ setup.head_m
+            acc_h = (hp - 2.0 * hp_prev[0] + hp_prev[1]) / (dt * dt) if k >= 2 else np.zeros(3)
+            dR = R_prev.T @ Ra
+            w_b = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]]) / (2.0 * dt)
+            fx, fy, fz = Ra.T @ (acc_h + np.array([0.0, 0.0, g]))
+            bx, by, bz = w_b
+            hp_prev = (hp, hp_prev[0])
+            R_prev = Ra
         s = stepper.step(fx, fy, fz, bx, by, bz)
         ref = sref[k]
 
@@ -223,6 +270,10 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         att[k] = (tilt[0] + hf[0], tilt[1] + hf[1], hf[2])
         tilt_out[k] = tilt
 
-    f_h, w_h, s_sim = simulator_sensor_states(t, att, acc, setup, model)
     params_out = {key: (val.tolist() if isinstance(val, np.ndarray) else val) for key, val in asdict(params).items()}
-    return CueingRun("ssc", t, pos, att, acc, f_h, w_h, s_ref, s_sim, tilt_out, params_out)
+    if plant is None:
+        f_h, w_h, s_sim = simulator_sensor_states(t, att, acc, setup, model)
+        return CueingRun("ssc", t, pos, att, acc, f_h, w_h, s_ref, s_sim, tilt_out, params_out)
+    f_h, w_h = pose_head_motion(t, actual, setup.head_m)
+    s_sim = sensor_states(model, f_h, w_h, dt)
+    return CueingRun("ssc-cascade", t, pos, att, acc, f_h, w_h, s_ref, s_sim, tilt_out, params_out, actual)

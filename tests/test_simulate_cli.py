@@ -204,3 +204,50 @@ def test_tune_cueing_writes_a_loadable_file_never_worse_on_training(tmp_path: Pa
     assert code == 0, text
     code, text = run("tune-cueing", "-a", "cwa", "--train", "nope", "--holdout", "tm1", "-o", str(tmp_path / "c"))
     assert code == 1 and "neither a motion file nor a bundled motion" in text and not (tmp_path / "c").exists()
+
+
+def test_cli_offers_exactly_the_algorithms_simulate_knows() -> None:
+    from yterm_gen.cli import CUEING_ALGORITHMS
+    from yterm_gen.simulate import ALGORITHM_NAMES
+
+    assert set(CUEING_ALGORITHMS) == set(ALGORITHM_NAMES)
+
+
+def test_simulate_predictive_cueing_reports_its_solver_and_keeps_the_budget(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    code, output = run("simulate", str(data_path("motions", "lane-change.csv")), "-a", "ssc", "-a", "mpc",
+                       "-a", "mpc-causal", "--stroke-use", "0.4", "-o", str(out))
+    assert code == 0, output
+    doc = json.loads((out / "summary.json").read_text())
+    for name in ("mpc", "mpc-causal"):
+        a = doc["algorithms"][name]
+        assert a["peak_stroke_use"] <= 0.41
+        assert a["parameters"]["stroke_use"] == 0.4
+        assert a["parameters"]["prediction"] == ("oracle" if name == "mpc" else "causal")
+        s = a["solver"]
+        assert s["name"] == "daqp" and s["failed"] == 0 and s["solves"] > 10
+        assert s["solve_time_mean_s"] > 0 and s["real_time_factor"] > 0
+    assert doc["algorithms"]["ssc"]["solver"] is None
+    assert (out / "mpc-causal_pose.csv").exists()
+    assert "mpc-causal oto x" in output
+
+
+def test_compile_uses_a_given_cueing_parameter_file(tmp_path: Path) -> None:
+    from yterm_gen.cueing_config import params_path
+
+    tuned = tmp_path / "ssc.toml"
+    tuned.write_text(params_path("ssc", None).read_text().replace(
+        'trans_scale = { value = 0.25', 'trans_scale = { value = 0.1'))
+    out = tmp_path / "b"
+    code, output = run("compile", str(data_path("motions", "lane-change.csv")), "--algorithm", "ssc",
+                       "--cueing-params", str(tuned), "-o", str(out), "--log", "none")
+    assert code == 0, output
+    manifest = json.loads((out / "lane-change.manifest.json").read_text())
+    assert manifest["cueing"]["parameter_file"] == str(tuned)
+    assert manifest["cueing"]["trans_scale"] == pytest.approx(0.1)
+    bad = tmp_path / "cwa.toml"
+    bad.write_text(params_path("cwa", None).read_text())
+    code, output = run("compile", str(data_path("motions", "lane-change.csv")), "--algorithm", "ssc",
+                       "--cueing-params", str(bad), "-o", str(tmp_path / "c"))
+    assert code != 0 and 'expected "ssc"' in output
+    assert not (tmp_path / "c").exists()

@@ -21,6 +21,9 @@ from yterm_gen.platform import Platform, load_platform
 from yterm_gen.resources import default_platform_path
 from yterm_gen.tables import atomic_write
 
+#: Cueing algorithms (yterm_gen.simulate.ALGORITHM_NAMES describes them; a test keeps the two equal).
+CUEING_ALGORITHMS = ("cwa", "ssc", "mpc", "mpc-causal")
+
 
 class _ErrorToLine(click.ClickException):
     def __init__(self, message: str, exit_code: int) -> None:
@@ -252,8 +255,10 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
 
 @main.command()
 @click.argument("motion_file", metavar="MOTION", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("-a", "--algorithm", "algorithms", type=click.Choice(["cwa", "ssc"]), multiple=True,
-              help="Algorithm to run (repeatable; the first is the comparison baseline). Default: cwa, ssc.")
+@click.option("-a", "--algorithm", "algorithms", type=click.Choice(list(CUEING_ALGORITHMS)), multiple=True,
+              help="Algorithm to run (repeatable; the first is the comparison baseline): cwa (classical "
+                   "washout), ssc (Sensor-State Controller, split loops), mpc (predictive, oracle), mpc-causal (predictive, current "
+                   "motion held). Default: cwa, ssc.")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Output folder.")
 @_platform_option
@@ -274,7 +279,9 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
 @click.option("--cwa-params", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Washout parameter file (default data/cueing/cwa.toml).")
 @click.option("--ssc-params", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
-              help="Sensor-State Controller parameter file (default data/cueing/ssc.toml).")
+              help="Sensor-State Controller parameter file, for ssc and ssc-cascade (default data/cueing/ssc.toml).")
+@click.option("--mpc-params", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Predictive cueing parameter file, for mpc and mpc-causal (default data/cueing/mpc.toml).")
 @click.option("--alpha", type=click.FloatRange(1.0, 100.0), default=2.0, show_default=True,
               help="Weight of false cues in MAG_TOTAL.")
 @click.option("--beta", type=click.FloatRange(1.0, 100.0), default=2.0, show_default=True,
@@ -285,7 +292,7 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
              rotation_centre: tuple[float, float, float], cwa_params: Path | None, ssc_params: Path | None,
-             alpha: float, beta: float, eval_models: tuple[str, ...]) -> None:
+             mpc_params: Path | None, alpha: float, beta: float, eval_models: tuple[str, ...]) -> None:
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
@@ -316,7 +323,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     mo, mc = margins_for(vm, margins)
     algos = list(dict.fromkeys(algorithms or ("cwa", "ssc")))
     config = SimulationConfig(rate, vm, mo, mc, margins, np.array(head_offset), np.array(rotation_centre),
-                              stroke_use, alpha, beta, {"cwa": cwa_params, "ssc": ssc_params})
+                              stroke_use, alpha, beta, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params})
     others = [load_vestibular(m) for m in dict.fromkeys(eval_models)]
     vehicle = read_vehicle_motion(motion_file)
     results = run_simulation(vehicle, algos, config, plat)
@@ -368,8 +375,11 @@ def _log_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="Gains file (default data/gains/thesis.toml: KP 12.9, KD 290).")
 @click.option("--templates", "templates_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
               default=None, help="Program templates folder (default: the bundled templates/).")
-@click.option("--algorithm", type=click.Choice(["ssc", "cwa"]), default="ssc", show_default=True,
+@click.option("--algorithm", type=click.Choice(list(CUEING_ALGORITHMS)), default="ssc", show_default=True,
               help="Cueing algorithm for a vehicle motion input.")
+@click.option("--cueing-params", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Parameter file of the cueing algorithm (default data/cueing/<algorithm>.toml; e.g. one "
+                   "written by tune-cueing).")
 @click.option("--stroke-use", type=click.FloatRange(0.01, 1.0), default=None,
               help="For a vehicle motion: scale the cueing's translational gain to this peak stroke use "
                    "(default: the parameter file's gain).")
@@ -394,7 +404,8 @@ def _log_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               "(needs CD with array arguments, contour.array_arguments in the card profile). auto: inline if it fits.")
 @click.option("--report", is_flag=True, help="For a vehicle motion, also write the cueing report as <name>.report.html.")
 def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | None, card_path: Path | None,
-                gains_path: Path | None, templates_dir: Path | None, algorithm: str, stroke_use: float | None,
+                gains_path: Path | None, templates_dir: Path | None, algorithm: str, cueing_params: Path | None,
+                stroke_use: float | None,
                 segment_ms: float | None, tolerance: float, log_spec: tuple[tuple[str, ...], float],
                 log_strategy: str, sync_bits: str, sync_period: float, baud: int | None, name: str | None,
                 data_strategy: str, report: bool) -> None:
@@ -428,7 +439,7 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         card_path=card_path or default_card_path(),
         gains_path=gains_path or default_gains_path(),
         templates_dir=templates_dir or resource_dir("templates"),
-        algorithm=algorithm, stroke_use=stroke_use, segment_ms=segment_ms, tolerance_counts=tolerance,
+        algorithm=algorithm, cueing_params=cueing_params, stroke_use=stroke_use, segment_ms=segment_ms, tolerance_counts=tolerance,
         log=LogRequest(fields, period or 0.05, log_strategy if fields else "none"),
         bit_run=bits[0], bit_sync=bits[1], sync_period_s=sync_period, baud=baud, name=name, report=report,
         data_strategy=data_strategy,
@@ -824,7 +835,8 @@ def _motion_arg(value: str) -> Path:
 
 
 @main.command("tune-cueing")
-@click.option("-a", "--algorithm", type=click.Choice(["cwa", "ssc"]), required=True, help="Algorithm to tune.")
+@click.option("-a", "--algorithm", type=click.Choice(["cwa", "ssc", "mpc"]), required=True,
+              help="Algorithm to tune (mpc: its oracle form; the file serves mpc-causal too).")
 @click.option("--train", "train", multiple=True, required=True,
               help="Training motion: a CSV file or a bundled name such as tm1 (repeatable).")
 @click.option("--holdout", "holdout", multiple=True, required=True,
@@ -848,8 +860,8 @@ def tune_cueing_cmd(algorithm: str, train: tuple[str, ...], holdout: tuple[str, 
 
     Minimises the weighted otolith and canal MAG_TOTAL and VAR_TOTAL (false cues weighted 2)
     relative to the starting parameters, on the worst training motion, with the peak stroke
-    use kept under the ceiling. Writes OUT/<algorithm>.toml (use it with simulate --cwa-params or
-    --ssc-params) and OUT/summary.json with before/after on the training and held-out motions.
+    use kept under the ceiling. Writes OUT/<algorithm>.toml (use it with simulate --cwa-params,
+    --ssc-params or --mpc-params, or compile --cueing-params) and OUT/summary.json with before/after on the training and held-out motions.
     See docs/cueing.md.
     """
     import numpy as np

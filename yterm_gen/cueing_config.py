@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from cueing.mpc import MPCParams
 from cueing.ssc import SSCParams
 from cueing.vestibular import VestibularModel, canal_tf, otolith_tf
 from cueing.washout import WashoutParams
@@ -49,7 +50,23 @@ SSC_FIELDS: dict[str, Field] = {
     "rot_gain": Field("dimensionless", (3,)), "rot_hp_wn": Field("angular_speed", (3,)),
     "rot_hp_zeta": Field("dimensionless", (3,)), "rot_washout": Field("angular_speed", (3,)),
 }
-ALGORITHM_FIELDS = {"cwa": CWA_FIELDS, "ssc": SSC_FIELDS}
+MPC_FIELDS: dict[str, Field] = {
+    "step": Field("time"), "horizon": Field("time"),
+    "weight_otolith": Field("dimensionless", (3,)), "weight_canal": Field("dimensionless", (3,)),
+    "false_weight": Field("dimensionless"), "deadzone": Field("dimensionless"),
+    "inside_weight": Field("dimensionless"), "excess_quadratic": Field("dimensionless"),
+    "weight_position": Field("dimensionless", (3,)), "weight_attitude": Field("dimensionless", (3,)),
+    "weight_acceleration": Field("dimensionless", (3,)), "weight_rate": Field("dimensionless", (3,)),
+    "weight_jerk": Field("dimensionless", (3,)), "weight_angular_acceleration": Field("dimensionless", (3,)),
+    "weight_force": Field("dimensionless"), "terminal_weight": Field("dimensionless"),
+    "terminal_rest": Field("dimensionless"), "accel_max": Field("acceleration"),
+    "tilt_rate_max": Field("angular_speed"), "tilt_max": Field("angle"), "yaw_max": Field("angle"),
+    "stroke_use": Field("dimensionless"), "speed_use": Field("dimensionless"), "force_use": Field("dimensionless"),
+    "stop_accel": Field("acceleration"),
+}
+ALGORITHM_FIELDS = {"cwa": CWA_FIELDS, "ssc": SSC_FIELDS, "mpc": MPC_FIELDS}
+#: Algorithms that share another's parameter file.
+PARAM_FILE_OF = {"cwa": "cwa", "ssc": "ssc", "ssc-cascade": "ssc", "mpc": "mpc", "mpc-causal": "mpc"}
 
 
 def vestibular_path(name_or_path: str) -> Path:
@@ -150,11 +167,33 @@ def load_params(algorithm: str, path: Path | None = None) -> tuple[Any, dict[str
     for key, val in v.items():
         if np.any(np.asarray(val) < 0):
             raise ConfigError(f"{p}: key 'parameters.{key}' must be >= 0")
-    for key in [k for k in v if k.endswith("_wn") or k in ("tilt_rate_max", "tilt_max")]:
+    positive = ("tilt_rate_max", "tilt_max", "step", "horizon", "yaw_max", "accel_max", "stop_accel")
+    for key in [k for k in v if k.endswith("_wn") or k in positive]:
         if np.any(np.asarray(v[key]) <= 0):
             raise ConfigError(f"{p}: key 'parameters.{key}' must be > 0")
-    if algorithm == "cwa":
-        params: Any = WashoutParams(
+    for key in [k for k in v if k.endswith("_use")]:
+        if not 0.0 < float(v[key]) <= 1.0:
+            raise ConfigError(f"{p}: key 'parameters.{key}' must be in (0, 1], got {float(v[key]):g}")
+    if algorithm == "mpc":
+        if v["horizon"] < 2.0 * v["step"]:
+            raise ConfigError(f"{p}: key 'parameters.horizon' must be at least two steps ({2.0 * v['step']:g} s)")
+        if float(v["terminal_rest"]) not in (0.0, 1.0):
+            raise ConfigError(f"{p}: key 'parameters.terminal_rest' must be 0 or 1")
+    if algorithm == "mpc":
+        params: Any = MPCParams(
+            step_s=float(v["step"]), horizon_s=float(v["horizon"]), weight_otolith=v["weight_otolith"],
+            weight_canal=v["weight_canal"], false_weight=float(v["false_weight"]), deadzone=float(v["deadzone"]),
+            inside_weight=float(v["inside_weight"]), excess_quadratic=float(v["excess_quadratic"]),
+            weight_position=v["weight_position"], weight_attitude=v["weight_attitude"],
+            weight_acceleration=v["weight_acceleration"], weight_rate=v["weight_rate"], weight_jerk=v["weight_jerk"],
+            weight_angular_acceleration=v["weight_angular_acceleration"], terminal_weight=float(v["terminal_weight"]),
+            terminal_rest=bool(v["terminal_rest"]), accel_max_m_s2=float(v["accel_max"]),
+            tilt_rate_max_rad_s=float(v["tilt_rate_max"]), tilt_max_rad=float(v["tilt_max"]),
+            yaw_max_rad=float(v["yaw_max"]), stroke_use=float(v["stroke_use"]), speed_use=float(v["speed_use"]),
+            stop_accel_m_s2=float(v["stop_accel"]), force_use=float(v["force_use"]),
+            weight_force=float(v["weight_force"]))
+    elif algorithm == "cwa":
+        params = WashoutParams(
             scale_force=v["scale_force"], scale_rate=v["scale_rate"], trans_scale=v["trans_scale"],
             trans_wn_rad_s=v["trans_wn"], trans_zeta=v["trans_zeta"], trans_wb_rad_s=v["trans_wb"],
             tilt_wn_rad_s=v["tilt_wn"], tilt_zeta=v["tilt_zeta"], tilt_rate_max_rad_s=v["tilt_rate_max"],

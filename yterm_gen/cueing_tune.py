@@ -38,6 +38,7 @@ from yterm_gen.simulate import SimulationConfig, simulate
 TUNABLE = {
     "cwa": ("trans_wn", "trans_wb", "tilt_wn", "rot_wn"),
     "ssc": ("trans_gain", "trans_hp_wn", "washout_wn", "tilt_bandwidth", "rot_gain"),
+    "mpc": ("false_weight", "weight_position", "weight_attitude", "weight_acceleration", "weight_force"),
 }
 BOUND = math.log(4.0)
 
@@ -109,7 +110,7 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
     Parameters
     ----------
     algorithm : str
-        ``cwa`` or ``ssc``.
+        ``cwa``, ``ssc`` or ``mpc``.
     train, holdout : list of VehicleMotion
         Training and held-out motions.
     config : SimulationConfig

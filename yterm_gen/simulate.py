@@ -15,13 +15,14 @@ from numpy.typing import NDArray
 
 from cueing.indicators import ChannelScores, channel_scores, comparison_percent
 from cueing.motion import VehicleMotion, resample, transfer_to_head
+from cueing.mpc import MPCError, MPCParams, SolveStats, model_predictive_cueing
 from cueing.scaling import StrokeTargetError, scale_to_stroke
 from cueing.simulator import CueingRun, SimulatorSetup, run_poses, stroke_use
 from cueing.ssc import sensor_state_controller
 from cueing.vestibular import CHANNELS, VestibularModel, margin_warnings, sensor_states
 from cueing.washout import washout
 from kinematics import check_trajectory
-from yterm_gen.cueing_config import load_params
+from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
 from yterm_gen.tables import check_time, format_columns, read_table
@@ -30,7 +31,10 @@ from yterm_gen.trajectories import POSE_HEADERS
 FloatArray = NDArray[np.float64]
 
 RUNNERS = {"cwa": washout, "ssc": sensor_state_controller}
-ALGORITHM_NAMES = {"cwa": "classical washout", "ssc": "Sensor-State Controller (split loops)"}
+ALGORITHM_NAMES = {"cwa": "classical washout", "ssc": "Sensor-State Controller (split loops)",
+                   "mpc": "predictive cueing (oracle prediction)",
+                   "mpc-causal": "predictive cueing (causal prediction: current motion held)"}
+ALGORITHMS = tuple(ALGORITHM_NAMES)
 MOTION_HEADERS = ["time (s)", "f_x (m/s^2)", "f_y (m/s^2)", "f_z (m/s^2)", "w_x (rad/s)", "w_y (rad/s)", "w_z (rad/s)"]
 
 #: Input sanity bounds: beyond these a vehicle motion file is a unit or sign mistake.
@@ -149,6 +153,7 @@ class AlgorithmResult:
     scores: dict[str, ChannelScores]
     trans_scale: float
     param_file: str
+    solver: dict[str, Any] | None = None
 
 
 def margins_for(model: VestibularModel, source: str) -> tuple[float, float]:
@@ -216,7 +221,11 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
     result : AlgorithmResult
         Run, poses, stroke use and scores.
     """
-    params, _ = load_params(name, config.param_files.get(name))
+    family = PARAM_FILE_OF[name]
+    params, _ = load_params(family, config.param_files.get(family))
+    param_file = str(config.param_files.get(family) or f"data/cueing/{family}.toml")
+    if family == "mpc":
+        return _run_mpc(name, params, motion, config, platform, setup, param_file)
     runner = RUNNERS[name]
     if config.stroke_target is not None:
         try:
@@ -228,13 +237,40 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
         run = runner(motion, params, setup, config.model)
     poses = run_poses(run, setup)
     check_run_limits(run, poses, platform, name)
+    return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config),
+                           float(params.trans_scale), param_file)
+
+
+def _scores(run: CueingRun, config: SimulationConfig) -> dict[str, ChannelScores]:
     dt = 1.0 / config.rate_hz
     scores = {}
     for k, ch in enumerate(CHANNELS):
         margin = config.margin_otolith if ch.startswith("oto") else config.margin_canal
         scores[ch] = channel_scores(run.s_ref[:, k], run.s_sim[:, k], dt, margin)
-    return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), scores,
-                           float(params.trans_scale), str(config.param_files.get(name) or f"data/cueing/{name}.toml"))
+    return scores
+
+
+def _run_mpc(name: str, params: MPCParams, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
+             setup: SimulatorSetup, param_file: str) -> AlgorithmResult:
+    """The predictive cueing: the stroke target is its stroke budget, not a gain to scale."""
+    if config.stroke_target is not None:
+        params = params.with_stroke_use(config.stroke_target)
+    prediction = "causal" if name == "mpc-causal" else "oracle"
+    try:
+        run, stats = model_predictive_cueing(motion, params, setup, config.model, platform.geometry,
+                                             platform.actuator, platform.moving_body("max"), prediction=prediction)
+    except MPCError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    poses = run_poses(run, setup)
+    check_run_limits(run, poses, platform, name)
+    return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config), 1.0,
+                           param_file, _solver_doc(stats, motion))
+
+
+def _solver_doc(stats: SolveStats, motion: VehicleMotion) -> dict[str, Any]:
+    doc: dict[str, Any] = {"name": "daqp", **stats.as_dict()}
+    doc["real_time_factor"] = motion.duration_s / stats.total_time_s if stats.total_time_s > 0 else None
+    return doc
 
 
 def prepare_motion(motion: VehicleMotion, config: SimulationConfig) -> VehicleMotion:
@@ -359,6 +395,7 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
             "parameter_file": res.param_file,
             "parameters": res.run.parameters,
             "trans_scale": res.trans_scale,
+            "solver": res.solver,
             "stroke_use": res.stroke_use.tolist(),
             "peak_stroke_use": float(res.stroke_use.max()),
             "peak_tilt_rate_deg_s": float(np.degrees(tilt_rate)),
@@ -430,13 +467,13 @@ def sensors_csv(res: AlgorithmResult, unit: str) -> str:
 
 def terminal_table(doc: dict[str, Any]) -> list[str]:
     """The short table printed by ``ytgen simulate``."""
-    lines = [(f"{'algorithm':<5} {'axis':<5} {'MAG false':>10} {'MAG scaled':>11} {'VAR false':>10} "
+    lines = [(f"{'algorithm':<10} {'axis':<5} {'MAG false':>10} {'MAG scaled':>11} {'VAR false':>10} "
              f"{'VAR scaled':>11} {'corr':>6} {'stroke':>7}")]
     for name, a in doc["algorithms"].items():
         for axis in "xyz":
             s = a["indicators"]["otolith"][axis]
             corr = "   n/a" if s["correlation"] is None else f"{s['correlation']:6.2f}"
-            lines.append(f"{name:<5} oto {axis} {s['mag']['false']:10.1f} {s['mag']['scaled']:11.1f} "
+            lines.append(f"{name:<10} oto {axis} {s['mag']['false']:10.1f} {s['mag']['scaled']:11.1f} "
                          f"{s['var']['false']:10.1f} {s['var']['scaled']:11.1f} "
                          f"{corr} {a['peak_stroke_use']:6.0%}")
     for row in doc["comparison"]:

@@ -49,6 +49,7 @@ class CompileOptions:
     gains_path: Path
     templates_dir: Path
     algorithm: str = "ssc"
+    cueing_params: Path | None = None
     stroke_use: float | None = None
     model: str = "afferent-ym"
     cueing_rate_hz: float = 100.0
@@ -97,7 +98,7 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
     from yterm_gen.simulate import is_motion_table
 
     if is_motion_table(names):
-        from yterm_gen.cueing_config import load_vestibular
+        from yterm_gen.cueing_config import PARAM_FILE_OF, load_vestibular
         from yterm_gen.simulate import (
             SimulationConfig,
             margins_for,
@@ -110,7 +111,7 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
         model = load_vestibular(opts.model)
         mo, mc = margins_for(model, "preset")
         config = SimulationConfig(opts.cueing_rate_hz, model, mo, mc, "preset", np.zeros(3), np.zeros(3),
-                                  opts.stroke_use, param_files={})
+                                  opts.stroke_use, param_files={PARAM_FILE_OF[opts.algorithm]: opts.cueing_params})
         vehicle = read_vehicle_motion(path)
         head = prepare_motion(vehicle, config)
         results = simulate(vehicle, [opts.algorithm], config, platform)
@@ -120,6 +121,7 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
         cue = {
             "algorithm": opts.algorithm,
             "parameters": run.parameters,
+            "parameter_file": res.param_file,
             "trans_scale": res.trans_scale,
             "stroke_use_target": opts.stroke_use,
             "vestibular_model": model.name,

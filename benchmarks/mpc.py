@@ -1,0 +1,89 @@
+"""Predictive cueing: speed against real time, and the QP solver that was chosen by measuring.
+
+Prints ``BENCH <name> <value> <unit>`` lines:
+
+* ``mpc_<prediction>_h<horizon>s_realtime``: seconds of motion per second of compute on the
+  combined thesis sequence (32 s at 100 Hz), with the bundled parameters and with a 2 s
+  horizon (0.1 s steps). Target: at least 1 (real time) with a horizon of at least 2 s.
+* ``mpc_<...>_solve_mean`` / ``_solve_max``: time per QP [ms].
+* ``qp_<solver>_solve_mean``, ``qp_<solver>_objective_gap``: the same 60 QPs of the combined
+  sequence (recorded from a run) solved by DAQP (dual active set, dense), OSQP (operator
+  splitting) and Clarabel (interior point), with the largest relative objective difference
+  from DAQP. OSQP and Clarabel are optional (``pip install '.[bench]'``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)
+
+import numpy as np
+
+import cueing.mpc as mpc
+from cueing.motion import combined_sequence
+from cueing.simulator import SimulatorSetup
+from yterm_gen.cueing_config import load_params, load_vestibular
+from yterm_gen.platform import load_platform
+from yterm_gen.resources import default_platform_path
+
+
+def objective(qp: mpc.CondensedQP, z: np.ndarray) -> float:
+    return float(0.5 * z @ qp.H @ z + qp.f @ z)
+
+
+def main() -> None:
+    plat = load_platform(default_platform_path())
+    model = load_vestibular("afferent-ym")
+    setup = SimulatorSetup(plat.geometry.home_pose, plat.head_m, np.zeros(3))
+    motion = combined_sequence(0.01)
+    params, _ = load_params("mpc")
+    cases = {f"h{params.horizon_s:g}s": params, "h2s": replace(params, horizon_s=2.0, step_s=0.1)}
+    for label, p in cases.items():
+        for prediction in ("oracle", "causal"):
+            _, stats = mpc.model_predictive_cueing(motion, p, setup, model, plat.geometry, plat.actuator,
+                                                   plat.moving_body("max"), prediction=prediction)
+            name = f"mpc_{prediction}_{label}"
+            print(f"BENCH {name}_realtime {motion.duration_s / stats.total_time_s:.2f} x")
+            print(f"BENCH {name}_solve_mean {1e3 * stats.solve_time_mean_s:.2f} ms")
+            print(f"BENCH {name}_solve_max {1e3 * stats.solve_time_max_s:.2f} ms")
+            print(f"BENCH {name}_iterations_mean {stats.iterations_mean:.1f} iterations")
+
+    recorded: list[tuple[mpc.CondensedQP, np.ndarray | None]] = []
+
+    def record(qp: mpc.CondensedQP, warm: np.ndarray | None) -> mpc.SolveResult:
+        if len(recorded) < 60:
+            recorded.append((mpc.CondensedQP(**{k: np.array(v, copy=True) for k, v in vars(qp).items()}),
+                             None if warm is None else warm.copy()))
+        return mpc.solve_daqp(qp, warm)
+
+    mpc.SOLVERS["record"] = record
+    mpc.model_predictive_cueing(motion, params, setup, model, plat.geometry, plat.actuator, plat.moving_body("max"),
+                                solver="record")
+    reference = [mpc.solve_daqp(qp, warm) for qp, warm in recorded]
+    for name, solve in (("daqp", mpc.solve_daqp), ("osqp", mpc.solve_osqp), ("clarabel", mpc.solve_clarabel)):
+        try:
+            times, gaps = [], []
+            for (qp, warm), ref in zip(recorded, reference, strict=True):
+                t0 = time.perf_counter()
+                res = solve(qp, warm)
+                times.append(time.perf_counter() - t0)
+                if res.z is None or ref.z is None:
+                    gaps.append(np.inf)
+                    continue
+                a, b = objective(qp, res.z), objective(qp, ref.z)
+                gaps.append(abs(a - b) / max(1.0, abs(b)))
+        except ImportError:
+            print(f"# {name} not installed; pip install '.[bench]' to compare it")
+            continue
+        print(f"BENCH qp_{name}_solve_mean {1e3 * np.mean(times):.2f} ms")
+        print(f"BENCH qp_{name}_solve_max {1e3 * np.max(times):.2f} ms")
+        print(f"BENCH qp_{name}_objective_gap {max(gaps):.2e} relative")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""Predictive cueing: its linear model, its constraints, its two predictions, its parameter file."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cueing.filters import ZPK, state_space
+from cueing.indicators import channel_scores
+from cueing.mpc import MPCParams, model_predictive_cueing, prediction_model, zoh
+from cueing.motion import VehicleMotion, thesis_motion_1
+from cueing.simulator import SimulatorSetup, run_poses, simulator_sensor_states, stroke_use
+from cueing.vestibular import canal_tf, otolith_tf
+from kinematics import check_trajectory, leg_lengths
+from yterm_gen.config import ConfigError
+from yterm_gen.cueing_config import load_params, load_vestibular
+from yterm_gen.platform import Platform
+
+MODEL = load_vestibular("afferent-ym")
+
+
+@pytest.fixture(scope="module")
+def setup(platform: Platform) -> SimulatorSetup:
+    return SimulatorSetup(platform.geometry.home_pose, platform.head_m, np.zeros(3))
+
+
+@pytest.fixture(scope="module")
+def params() -> MPCParams:
+    p, _ = load_params("mpc")
+    return p
+
+
+def _delayed_step(delay_s: float = 3.0, amplitude: float = 2.0, duration_s: float = 8.0) -> VehicleMotion:
+    t = np.round(np.arange(int(duration_s * 100) + 1) * 0.01, 9)
+    f = np.zeros((t.size, 3))
+    f[:, 2] = 9.81
+    f[t >= delay_s, 0] = amplitude
+    return VehicleMotion(t, f, np.zeros((t.size, 3)), "delayed-step", "surge step after a pause")
+
+
+def _run(motion: VehicleMotion, params: MPCParams, setup: SimulatorSetup, platform: Platform, **kw: object):
+    return model_predictive_cueing(motion, params, setup, MODEL, platform.geometry, platform.actuator,
+                                   platform.moving_body("max"), **kw)
+
+
+@pytest.mark.parametrize("tf", [otolith_tf(2.945, 13.2, 5.33, 0.66), canal_tf(0.43, 6.1, 0.1, 30.0),
+                                canal_tf(0.43, 6.1, 0.1, 30.0, 0.05), ZPK([], [-1 + 2j, -1 - 2j], 5.0)])
+def test_state_space_realisation_has_the_transfer_function(tf: ZPK) -> None:
+    A, B, C, D = state_space(tf)
+    for w in (0.03, 0.3, 3.0, 30.0):
+        s = 1j * w
+        h = C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
+        assert h == pytest.approx(tf(np.array([s]))[0], rel=1e-10, abs=1e-12)
+
+
+def test_linear_prediction_model_matches_the_nonlinear_head_model(setup: SimulatorSetup) -> None:
+    # Small, smooth platform motion in all six degrees of freedom: the linearised model the
+    # controller predicts with must give the sensor-states that the full model (tilt, lever,
+    # rotation of the axes) computes afterwards. The otolith z sees only second-order terms.
+    Ac, Bc, C = prediction_model(MODEL, setup.lever_m)
+    dt = 0.01
+    Ad, Bd = zoh(Ac, Bc, dt)
+    t = np.arange(800) * dt
+    u = 0.02 * np.column_stack([0.8 * np.sin(1.3 * t), 0.5 * np.cos(0.7 * t), 0.3 * np.sin(2.1 * t),
+                               0.02 * np.sin(0.9 * t), -0.03 * np.sin(1.1 * t), 0.04 * np.cos(0.5 * t)])
+    x = np.zeros(Ac.shape[0])
+    att, acc, y = np.empty((t.size, 3)), np.empty((t.size, 3)), np.empty((t.size, 6))
+    for k in range(t.size):
+        att[k], acc[k], y[k] = x[9:12], x[6:9], C @ x
+        x = Ad @ x + Bd @ u[k]
+    _, _, s = simulator_sensor_states(t, att, acc, setup, MODEL)
+    scale = np.abs(s).max(axis=0)
+    assert np.all(scale[[0, 1, 3, 4, 5]] > 0.001)
+    err = np.abs(s[5:] - y[5:]).max(axis=0) / scale
+    assert np.all(err[[0, 1, 3, 4, 5]] < 0.01), err
+    # Sign conventions: nose-up pitch and right-side-down roll give +x and +y specific force.
+    assert np.corrcoef(s[:, 0], y[:, 0])[0, 1] > 0.999 and np.corrcoef(s[:, 1], y[:, 1])[0, 1] > 0.999
+
+
+def test_plan_stays_inside_its_stroke_budget_and_the_platform_limits(params: MPCParams, setup: SimulatorSetup,
+                                                                     platform: Platform) -> None:
+    motion = thesis_motion_1()
+    error = {}
+    for budget in (0.2, 0.6):
+        run, stats = _run(motion, params.with_stroke_use(budget), setup, platform)
+        error[budget] = sum(channel_scores(run.s_ref[:, k], run.s_sim[:, k], 0.01, MODEL.margin_otolith).mag_total(2.0)
+                            for k in range(3))
+        poses = run_poses(run, setup)
+        assert stroke_use(poses, platform.geometry).max() <= budget + 0.01
+        report = check_trajectory(run.time_s, poses, platform.geometry, platform.actuator, platform.joints,
+                                  platform.moving_body("max"))
+        assert report.ok, report.violations[0].message()
+        tilt_rate = np.abs(np.diff(run.attitude_rad[:, :2], axis=0)).max() / 0.01
+        assert tilt_rate <= params.tilt_rate_max_rad_s * 1.001
+        assert stats.failed == 0 and stats.solves == int(np.ceil(motion.time_s.size / round(params.step_s / 0.01)))
+    # A smaller budget costs cue quality (the weighted otolith MAG total).
+    assert error[0.2] > 1.03 * error[0.6]
+
+
+def test_leg_speed_limit_binds(params: MPCParams, setup: SimulatorSetup, platform: Platform) -> None:
+    motion = thesis_motion_1()
+    slow = replace(params, speed_use=0.05)
+    run, _ = _run(motion, slow, setup, platform)
+    L = leg_lengths(run_poses(run, setup), platform.geometry)
+    speed = np.abs(np.diff(L, axis=0)).max() / 0.01
+    limit = 0.05 * platform.actuator.speed_max_m_s
+    free, _ = _run(motion, params, setup, platform)
+    L_free = leg_lengths(run_poses(free, setup), platform.geometry)
+    assert np.abs(np.diff(L_free, axis=0)).max() / 0.01 > 1.5 * limit  # the limit is not slack
+    assert speed <= limit * 1.05  # linearised about the plan: within a few percent
+
+
+def test_oracle_anticipates_and_causal_does_not(params: MPCParams, setup: SimulatorSetup, platform: Platform) -> None:
+    motion = _delayed_step()
+    oracle, _ = _run(motion, params, setup, platform, prediction="oracle")
+    causal, _ = _run(motion, params, setup, platform, prediction="causal")
+    before = motion.time_s < 3.0
+    # Knowing the step is coming, the oracle starts to pitch nose-up (and move) before it.
+    assert oracle.attitude_rad[before, 1].min() < np.radians(-0.5)
+    assert np.abs(causal.attitude_rad[before]).max() < 1e-9
+    assert np.abs(causal.position_m[before]).max() < 1e-9
+
+    def err(run: object) -> float:
+        return float(np.abs(run.s_ref[:, 0] - run.s_sim[:, 0]).sum())
+
+    assert err(oracle) < err(causal)
+
+
+def test_same_input_gives_identical_output(params: MPCParams, setup: SimulatorSetup, platform: Platform) -> None:
+    motion = _delayed_step(duration_s=5.0)
+    a, _ = _run(motion, params, setup, platform)
+    b, _ = _run(motion, params, setup, platform)
+    assert a.position_m.tobytes() == b.position_m.tobytes()
+    assert a.attitude_rad.tobytes() == b.attitude_rad.tobytes()
+
+
+def test_parameter_file_is_validated(tmp_path: Path) -> None:
+    from yterm_gen.cueing_config import params_path
+
+    text = params_path("mpc", None).read_text()
+    bad = tmp_path / "mpc.toml"
+    bad.write_text(text.replace('horizon = { value = 6.0', 'horizon = { value = 0.5'))
+    with pytest.raises(ConfigError, match="horizon.*two steps"):
+        load_params("mpc", bad)
+    bad.write_text(text.replace('stroke_use = { value = 0.6', 'stroke_use = { value = 1.5'))
+    with pytest.raises(ConfigError, match=r"stroke_use.*\(0, 1\]"):
+        load_params("mpc", bad)
+    bad.write_text(text.replace('terminal_rest = { value = 1', 'terminal_rest = { value = 2'))
+    with pytest.raises(ConfigError, match="terminal_rest"):
+        load_params("mpc", bad)
