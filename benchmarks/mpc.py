@@ -24,7 +24,7 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 
 import numpy as np
 
-import cueing.mpc as mpc
+from cueing import mpc
 from cueing.motion import combined_sequence
 from cueing.simulator import SimulatorSetup
 from yterm_gen.cueing_config import load_params, load_vestibular

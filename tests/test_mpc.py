@@ -10,8 +10,8 @@ import pytest
 
 from cueing.filters import ZPK, state_space
 from cueing.indicators import channel_scores
-from cueing.mpc import MPCParams, model_predictive_cueing, prediction_model, zoh
 from cueing.motion import VehicleMotion, thesis_motion_1
+from cueing.mpc import MPCParams, model_predictive_cueing, prediction_model, zoh
 from cueing.simulator import SimulatorSetup, run_poses, simulator_sensor_states, stroke_use
 from cueing.vestibular import canal_tf, otolith_tf
 from kinematics import check_trajectory, leg_lengths
