@@ -143,7 +143,7 @@ def test_parameter_file_is_validated(tmp_path: Path) -> None:
     text = params_path("mpc", None).read_text()
     bad = tmp_path / "mpc.toml"
     bad.write_text(text.replace('horizon = { value = 6.0', 'horizon = { value = 0.5'))
-    with pytest.raises(ConfigError, match="horizon.*two steps"):
+    with pytest.raises(ConfigError, match=r"horizon.*two steps"):
         load_params("mpc", bad)
     bad.write_text(text.replace('stroke_use = { value = 0.6', 'stroke_use = { value = 1.5'))
     with pytest.raises(ConfigError, match=r"stroke_use.*\(0, 1\]"):
