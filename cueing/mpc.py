@@ -148,8 +148,10 @@ class MPCParams:
 class SolveStats:
     """Solver figures of one run."""
 
+    steps: int
     solves: int
     failed: int
+    relinearised: int
     iterations_mean: float
     iterations_max: int
     solve_time_mean_s: float
@@ -308,6 +310,11 @@ class SolveResult:
     iterations: int
     status: str
 
+
+#: A plan may leave its stroke budget by this fraction of the stroke before the legs are
+#: re-linearised about it and the step solved again (at most RELINEARISE_MAX times).
+STROKE_TOLERANCE = 0.002
+RELINEARISE_MAX = 2
 
 #: Stands for an infinite bound in the dense backends.
 BIG = 1e20
@@ -487,6 +494,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     nx = Ac.shape[0]
     nu = 6
     Ad, Bd = zoh(Ac, Bc, step)
+    Ah, Bh = zoh(Ac, Bc, 0.5 * step)
     Af, Bf = zoh(Ac, Bc, dt)
 
     # The vehicle side: the same organs driven by the vehicle's head motion, held over each sample.
@@ -563,6 +571,15 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     pq = np.r_[0:3, 9:12]
     vq = np.r_[3:6, 12:15]
     Gam_q, Phi_q = Gam[:, pq, :], Phi[:, pq, :]
+    # Half-way through each step (the legs' lengths are cubic in between: checked there too).
+    Phi_h = np.empty((N, nx, nx))
+    Gam_h = np.zeros((N, nx, N * nu))
+    for j in range(N):
+        Phi_h[j] = Ah @ (Phi[j - 1] if j else np.eye(nx))
+        if j:
+            Gam_h[j] = Ah @ Gam[j - 1]
+        Gam_h[j, :, j * nu:(j + 1) * nu] = Bh
+    Gam_hq, Phi_hq = Gam_h[:, pq, :], Phi_h[:, pq, :]
     Gam_v, Phi_v = Gam[:, vq, :], Phi[:, vq, :]
     box_idx = np.r_[6:9, 9:12, 12:14]  # a, theta, roll and pitch rate, every node
     rest_idx = np.r_[3:6, 6:9, 12:15] if params.terminal_rest else np.zeros(0, dtype=int)  # v, a, omega
@@ -578,7 +595,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     L_lo = L0 - b * (L0 - geom.usable_min_m)
     v_leg = params.speed_use * actuator.speed_max_m_s
     a_stop = float(params.stop_accel_m_s2)
-    n_rows = 6 * N + 12 * N + 18 * N + 8 * N + rest_idx.size + 6 * N
+    n_rows = 6 * N + 12 * N + 18 * N + 8 * N + rest_idx.size + 6 * N + 6 * N
     f_max = params.force_use * actuator.force_peak_n
     A_full = np.zeros((n_rows, nz))
     r_sl, r_dz, r_leg, r_box, r_rest = 0, 6 * N, 18 * N, 36 * N, 44 * N
@@ -591,6 +608,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     dz = params.deadzone * margins
     A_full[r_box:r_rest, :nU] = Gam_b.reshape(8 * N, nU)
     r_force = r_rest + rest_idx.size
+    r_mid = r_force + 6 * N
     A_full[r_rest:r_force, :nU] = Gam_r
     equality = np.zeros(n_rows, dtype=bool)
     equality[r_rest:r_force] = True
@@ -603,6 +621,8 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     iters: list[int] = []
     times: list[float] = []
     failed = 0
+    relinearised = 0
+    steps = 0
     x = np.zeros(nx)
     plan_u = np.zeros((N, nu))
     plan_x = np.zeros((N, nx))
@@ -620,73 +640,97 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
                 xp = AvD @ xp + BvD @ u_ref[k]
                 r[j] = Cv @ xp + Dv @ u_ref[k]
             w_ref = np.repeat(u_ref[k:k + 1, 3:5], N, axis=0)
+        steps += 1
         # Legs linearised about the previous plan shifted by one step (neutral at the start).
         lin = np.concatenate([plan_x[1:], plan_x[-1:]]) if z_prev is not None else np.repeat(x[None], N, axis=0)
-        qbar = lin[:, pq]
-        Lbar, G = _leg_linearisation(qbar, setup, geom)
-        Ldot = np.einsum("nlc,nc->nl", G, lin[:, vq])
-        offs = Lbar - np.einsum("nlc,nc->nl", G, qbar)
-        GGq = np.einsum("nlc,ncu->nlu", G, Gam_q)
-        GGv = np.einsum("nlc,ncu->nlu", G, Gam_v)
-        Gq0 = np.einsum("nlc,ncx,x->nl", G, Phi_q, x)
-        Gv0 = np.einsum("nlc,ncx,x->nl", G, Phi_v, x)
-        up = Ldot >= 0.0
-        side = np.where(up, 1.0, -1.0)
-        sign = np.where(r >= 0.0, 1.0, -1.0)
-        active = np.abs(r) > 0.5 * margins
-        y0 = np.einsum("nox,x->no", CPhi, x)
-
-        A_full[r_sl:r_dz, :nU] = (sign[:, :, None] * CGam).reshape(6 * N, nU)
-        legs = A_full[r_leg:r_box, :nU].reshape(N, 18, nU)
-        legs[:, 0:6] = GGq
-        legs[:, 6:12] = GGv
-        legs[:, 12:18] = 2.0 * Ldot[:, :, None] * GGv + 2.0 * a_stop * side[:, :, None] * GGq
-        lo = np.full(n_rows, -np.inf)
-        hi = np.full(n_rows, np.inf)
-        lo[r_sl:r_dz] = np.where(active, -sign * y0, -np.inf).ravel()
-        # Excess beyond the dead zone: eps >= (r - y) - dz and eps >= (y - r) - dz.
-        lo[r_dz:r_dz + 6 * N] = (r - dz - y0).ravel()
-        lo[r_dz + 6 * N:r_leg] = (-r - dz + y0).ravel()
-        lg_lo = lo[r_leg:r_box].reshape(N, 18)
-        lg_hi = hi[r_leg:r_box].reshape(N, 18)
-        lg_lo[:, 0:6] = L_lo - offs - Gq0
-        lg_hi[:, 0:6] = L_hi - offs - Gq0
-        lg_lo[:, 6:12] = -v_leg - Gv0
-        lg_hi[:, 6:12] = v_leg - Gv0
-        # Ldot^2 <= 2 a (L_hi - L) when extending, <= 2 a (L - L_lo) when retracting, linearised.
-        stop0 = 2.0 * Ldot * Gv0 + 2.0 * a_stop * side * Gq0
-        lg_hi[:, 12:18] = np.where(up, 2.0 * a_stop * (L_hi - offs) + Ldot**2,
-                                   Ldot**2 - 2.0 * a_stop * (L_lo - offs)) - stop0
-        b0 = np.einsum("nbx,x->nb", Phi_b, x)
-        centre = np.zeros((N, 8))
-        centre[:, 6:8] = w_ref
-        lo[r_box:r_rest] = (centre - box_hi - b0).ravel()
-        hi[r_box:r_rest] = (centre + box_hi - b0).ravel()
-        lo[r_rest:r_force] = -Phi_r @ x
-        hi[r_rest:r_force] = -Phi_r @ x
-        # Leg forces, linearised about the shifted plan: |F| <= force_use * F_peak.
         u_lin = np.concatenate([plan_u[1:], plan_u[-1:]]) if z_prev is not None else np.zeros((N, nu))
-        acc_lin = np.concatenate([lin[:, IA], u_lin[:, 3:6]], axis=1)
-        Fbar, KF = _force_linearisation(qbar, lin[:, IOM], acc_lin, setup, geom, body)
-        A_full[r_force:, :nU] = (np.einsum("nlk,nku->nlu", KF[:, :, :9], Gam_qa)
-                                 + np.einsum("nlk,nku->nlu", KF[:, :, 9:], E_alpha)).reshape(6 * N, nU)
-        lin_qa = np.concatenate([qbar, acc_lin], axis=1)
-        f0 = Fbar - np.einsum("nlk,nk->nl", KF, lin_qa) + np.einsum("nlk,nkx,x->nl", KF[:, :, :9], Phi_qa, x)
-        lo[r_force:] = (-f_max - f0).ravel()
-        hi[r_force:] = (f_max - f0).ravel()
-        f = np.concatenate([Kx @ x + np.einsum("nuo,no->u", Kr, r), f_slack])
-        qp = CondensedQP(H, f, A_full, lo, hi, z_lo, z_hi, equality)
         warm = None
         if z_prev is not None:
-            u_w = np.concatenate([z_prev[nu:nU], np.zeros(nu)])
-            y_w = y0 + np.einsum("nou,u->no", CGam, u_w)
-            s_w = np.maximum(0.0, -(sign * y_w)).ravel()
-            e_w = np.maximum(0.0, np.abs(r - y_w) - dz).ravel()
-            warm = np.concatenate([u_w, s_w, e_w])
-        t0 = time.perf_counter()
-        res = solve(qp, warm)
-        times.append(time.perf_counter() - t0)
-        iters.append(res.iterations)
+            warm_u = np.concatenate([z_prev[nu:nU], np.zeros(nu)])
+        for attempt in range(RELINEARISE_MAX + 1):
+            qbar = lin[:, pq]
+            Lbar, G = _leg_linearisation(qbar, setup, geom)
+            Ldot = np.einsum("nlc,nc->nl", G, lin[:, vq])
+            offs = Lbar - np.einsum("nlc,nc->nl", G, qbar)
+            GGq = np.einsum("nlc,ncu->nlu", G, Gam_q)
+            GGv = np.einsum("nlc,ncu->nlu", G, Gam_v)
+            Gq0 = np.einsum("nlc,ncx,x->nl", G, Phi_q, x)
+            Gv0 = np.einsum("nlc,ncx,x->nl", G, Phi_v, x)
+            up = Ldot >= 0.0
+            side = np.where(up, 1.0, -1.0)
+            sign = np.where(r >= 0.0, 1.0, -1.0)
+            active = np.abs(r) > 0.5 * margins
+            y0 = np.einsum("nox,x->no", CPhi, x)
+
+            A_full[r_sl:r_dz, :nU] = (sign[:, :, None] * CGam).reshape(6 * N, nU)
+            legs = A_full[r_leg:r_box, :nU].reshape(N, 18, nU)
+            legs[:, 0:6] = GGq
+            legs[:, 6:12] = GGv
+            legs[:, 12:18] = 2.0 * Ldot[:, :, None] * GGv + 2.0 * a_stop * side[:, :, None] * GGq
+            lo = np.full(n_rows, -np.inf)
+            hi = np.full(n_rows, np.inf)
+            lo[r_sl:r_dz] = np.where(active, -sign * y0, -np.inf).ravel()
+            # Excess beyond the dead zone: eps >= (r - y) - dz and eps >= (y - r) - dz.
+            lo[r_dz:r_dz + 6 * N] = (r - dz - y0).ravel()
+            lo[r_dz + 6 * N:r_leg] = (-r - dz + y0).ravel()
+            lg_lo = lo[r_leg:r_box].reshape(N, 18)
+            lg_hi = hi[r_leg:r_box].reshape(N, 18)
+            lg_lo[:, 0:6] = L_lo - offs - Gq0
+            lg_hi[:, 0:6] = L_hi - offs - Gq0
+            lg_lo[:, 6:12] = -v_leg - Gv0
+            lg_hi[:, 6:12] = v_leg - Gv0
+            # Ldot^2 <= 2 a (L_hi - L) when extending, <= 2 a (L - L_lo) when retracting, linearised.
+            stop0 = 2.0 * Ldot * Gv0 + 2.0 * a_stop * side * Gq0
+            lg_hi[:, 12:18] = np.where(up, 2.0 * a_stop * (L_hi - offs) + Ldot**2,
+                                       Ldot**2 - 2.0 * a_stop * (L_lo - offs)) - stop0
+            b0 = np.einsum("nbx,x->nb", Phi_b, x)
+            centre = np.zeros((N, 8))
+            centre[:, 6:8] = w_ref
+            lo[r_box:r_rest] = (centre - box_hi - b0).ravel()
+            hi[r_box:r_rest] = (centre + box_hi - b0).ravel()
+            lo[r_rest:r_force] = -Phi_r @ x
+            hi[r_rest:r_force] = -Phi_r @ x
+            # Leg forces, linearised about the shifted plan: |F| <= force_use * F_peak.
+            acc_lin = np.concatenate([lin[:, IA], u_lin[:, 3:6]], axis=1)
+            Fbar, KF = _force_linearisation(qbar, lin[:, IOM], acc_lin, setup, geom, body)
+            A_full[r_force:r_mid, :nU] = (np.einsum("nlk,nku->nlu", KF[:, :, :9], Gam_qa)
+                                     + np.einsum("nlk,nku->nlu", KF[:, :, 9:], E_alpha)).reshape(6 * N, nU)
+            lin_qa = np.concatenate([qbar, acc_lin], axis=1)
+            f0 = Fbar - np.einsum("nlk,nk->nl", KF, lin_qa) + np.einsum("nlk,nkx,x->nl", KF[:, :, :9], Phi_qa, x)
+            lo[r_force:r_mid] = (-f_max - f0).ravel()
+            hi[r_force:r_mid] = (f_max - f0).ravel()
+            # Stroke half-way through each step, with the legs linearised at its end.
+            A_full[r_mid:, :nU] = np.einsum("nlc,ncu->nlu", G, Gam_hq).reshape(6 * N, nU)
+            Gh0 = np.einsum("nlc,ncx,x->nl", G, Phi_hq, x)
+            lo[r_mid:] = (L_lo - offs - Gh0).ravel()
+            hi[r_mid:] = (L_hi - offs - Gh0).ravel()
+            f = np.concatenate([Kx @ x + np.einsum("nuo,no->u", Kr, r), f_slack])
+            qp = CondensedQP(H, f, A_full, lo, hi, z_lo, z_hi, equality)
+            if z_prev is not None or attempt:
+                u_w = warm_u
+                y_w = y0 + np.einsum("nou,u->no", CGam, u_w)
+                s_w = np.maximum(0.0, -(sign * y_w)).ravel()
+                e_w = np.maximum(0.0, np.abs(r - y_w) - dz).ravel()
+                warm = np.concatenate([u_w, s_w, e_w])
+            t0 = time.perf_counter()
+            res = solve(qp, warm)
+            times.append(time.perf_counter() - t0)
+            iters.append(res.iterations)
+            if res.z is None:
+                break
+            # Re-linearise about this plan while it leaves the stroke budget by more than the tolerance.
+            cand = np.einsum("nxy,y->nx", Phi, x) + np.einsum("nxu,u->nx", Gam, res.z[:nU])
+            half = np.einsum("nxy,y->nx", Phi_h, x) + np.einsum("nxu,u->nx", Gam_h, res.z[:nU])
+            both = np.concatenate([cand, half])
+            L_c = leg_lengths(centre_poses(both[:, IP], both[:, ITH], setup), geom)
+            excess = max(float(((L_c - L_hi) / (geom.usable_max_m - L0)).max()),
+                         float(((L_lo - L_c) / (L0 - geom.usable_min_m)).max()))
+            if excess <= STROKE_TOLERANCE or attempt == RELINEARISE_MAX:
+                break
+            relinearised += 1
+            lin = cand
+            u_lin = res.z[:nU].reshape(N, nu)
+            warm_u = res.z[:nU]
         if res.z is not None:
             z_prev = res.z
         elif z_prev is not None:
@@ -711,7 +755,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     s_ref = sensor_states(model, motion.specific_force, motion.angular_rate, dt)
     params_out = {key: (val.tolist() if isinstance(val, np.ndarray) else val) for key, val in asdict(params).items()}
     params_out["prediction"] = prediction
-    stats = SolveStats(len(times), failed, float(np.mean(iters)), int(np.max(iters)), float(np.mean(times)),
+    stats = SolveStats(steps, len(times), failed, relinearised, float(np.mean(iters)), int(np.max(iters)), float(np.mean(times)),
                        float(np.max(times)), time.perf_counter() - t_start, nz, n_rows)
     name = "mpc" if prediction == "oracle" else "mpc-causal"
     return CueingRun(name, t, pos, att, acc, f_h, w_h, s_ref, s_sim, att[:, :2].copy(), params_out), stats

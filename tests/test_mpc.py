@@ -95,7 +95,8 @@ def test_plan_stays_inside_its_stroke_budget_and_the_platform_limits(params: MPC
         assert report.ok, report.violations[0].message()
         tilt_rate = np.abs(np.diff(run.attitude_rad[:, :2], axis=0)).max() / 0.01
         assert tilt_rate <= params.tilt_rate_max_rad_s * 1.001
-        assert stats.failed == 0 and stats.solves == int(np.ceil(motion.time_s.size / round(params.step_s / 0.01)))
+        assert stats.failed == 0 and stats.steps == int(np.ceil(motion.time_s.size / round(params.step_s / 0.01)))
+        assert stats.solves == stats.steps + stats.relinearised
     # A smaller budget costs cue quality (the weighted otolith MAG total).
     assert error[0.2] > 1.03 * error[0.6]
 

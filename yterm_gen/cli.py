@@ -22,7 +22,7 @@ from yterm_gen.resources import default_platform_path
 from yterm_gen.tables import atomic_write
 
 #: Cueing algorithms (yterm_gen.simulate.ALGORITHM_NAMES describes them; a test keeps the two equal).
-CUEING_ALGORITHMS = ("cwa", "ssc", "mpc", "mpc-causal")
+CUEING_ALGORITHMS = ("cwa", "ssc", "ssc-cascade", "mpc", "mpc-causal")
 
 
 class _ErrorToLine(click.ClickException):
@@ -257,7 +257,8 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
 @click.argument("motion_file", metavar="MOTION", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("-a", "--algorithm", "algorithms", type=click.Choice(list(CUEING_ALGORITHMS)), multiple=True,
               help="Algorithm to run (repeatable; the first is the comparison baseline): cwa (classical "
-                   "washout), ssc (Sensor-State Controller, split loops), mpc (predictive, oracle), mpc-causal (predictive, current "
+                   "washout), ssc (Sensor-State Controller, split loops), ssc-cascade (its loop closed on "
+                   "the simulated servo axes), mpc (predictive, oracle), mpc-causal (predictive, current "
                    "motion held). Default: cwa, ssc.")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Output folder.")
@@ -286,13 +287,19 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
               help="Weight of false cues in MAG_TOTAL.")
 @click.option("--beta", type=click.FloatRange(1.0, 100.0), default=2.0, show_default=True,
               help="Weight of false cues in VAR_TOTAL.")
+@click.option("--platform-model", is_flag=True,
+              help="Score every algorithm on the motion the simulated platform makes of its commanded poses "
+                   "(servo axes with --gains, their loads, direct kinematics), as the thesis's Table 3.2.")
+@click.option("--gains", "gains_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Servo gains of the platform model and of ssc-cascade (default data/gains/thesis.toml).")
 @click.option("--eval-model", "eval_models", multiple=True,
               help="Also score every algorithm with this vestibular model (repeatable): cross-model "
                    "evaluation, in summary.json under cross_model and in the report.")
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
              rotation_centre: tuple[float, float, float], cwa_params: Path | None, ssc_params: Path | None,
-             mpc_params: Path | None, alpha: float, beta: float, eval_models: tuple[str, ...]) -> None:
+             mpc_params: Path | None, alpha: float, beta: float, platform_model: bool, gains_path: Path | None,
+             eval_models: tuple[str, ...]) -> None:
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
@@ -323,7 +330,8 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     mo, mc = margins_for(vm, margins)
     algos = list(dict.fromkeys(algorithms or ("cwa", "ssc")))
     config = SimulationConfig(rate, vm, mo, mc, margins, np.array(head_offset), np.array(rotation_centre),
-                              stroke_use, alpha, beta, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params})
+                              stroke_use, alpha, beta, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params},
+                              platform_model, gains_path=gains_path)
     others = [load_vestibular(m) for m in dict.fromkeys(eval_models)]
     vehicle = read_vehicle_motion(motion_file)
     results = run_simulation(vehicle, algos, config, plat)

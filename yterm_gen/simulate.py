@@ -6,7 +6,7 @@ The summary schema is documented in docs/simulate.md.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,14 +17,18 @@ from cueing.indicators import ChannelScores, channel_scores, comparison_percent
 from cueing.motion import VehicleMotion, resample, transfer_to_head
 from cueing.mpc import MPCError, MPCParams, SolveStats, model_predictive_cueing
 from cueing.scaling import StrokeTargetError, scale_to_stroke
-from cueing.simulator import CueingRun, SimulatorSetup, run_poses, stroke_use
+from cueing.simulator import CueingRun, SimulatorSetup, pose_head_motion, run_poses, stroke_use
 from cueing.ssc import sensor_state_controller
 from cueing.vestibular import CHANNELS, VestibularModel, margin_warnings, sensor_states
 from cueing.washout import washout
 from kinematics import check_trajectory
+from yterm_gen.card import default_card_path, load_card_profile
+from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
+from yterm_gen.servo.model import CardGains
+from yterm_gen.servo.platform_sim import ServoPlatform
 from yterm_gen.tables import check_time, format_columns, read_table
 from yterm_gen.trajectories import POSE_HEADERS
 
@@ -32,6 +36,7 @@ FloatArray = NDArray[np.float64]
 
 RUNNERS = {"cwa": washout, "ssc": sensor_state_controller}
 ALGORITHM_NAMES = {"cwa": "classical washout", "ssc": "Sensor-State Controller (split loops)",
+                   "ssc-cascade": "Sensor-State Controller (cascade loops: closed on the servo axes)",
                    "mpc": "predictive cueing (oracle prediction)",
                    "mpc-causal": "predictive cueing (causal prediction: current motion held)"}
 ALGORITHMS = tuple(ALGORITHM_NAMES)
@@ -127,6 +132,11 @@ class SimulationConfig:
         Weights of false cues in the MAG and VAR totals.
     param_files : dict
         Parameter file per algorithm (None for the bundled default).
+    platform_model : bool
+        Score every algorithm on the motion the simulated platform (servo axes, loads, direct
+        kinematics) makes of its commanded poses, instead of on the commanded motion.
+    card_path, gains_path : Path or None
+        Card profile and servo gains of the platform model (bundled defaults when None).
     """
 
     rate_hz: float
@@ -140,6 +150,9 @@ class SimulationConfig:
     alpha: float = 2.0
     beta: float = 2.0
     param_files: dict[str, Path | None] = field(default_factory=dict)
+    platform_model: bool = False
+    card_path: Path | None = None
+    gains_path: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -225,20 +238,75 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
     params, _ = load_params(family, config.param_files.get(family))
     param_file = str(config.param_files.get(family) or f"data/cueing/{family}.toml")
     if family == "mpc":
-        return _run_mpc(name, params, motion, config, platform, setup, param_file)
-    runner = RUNNERS[name]
-    if config.stroke_target is not None:
-        try:
-            params, run, _ = scale_to_stroke(runner, params, motion, setup, config.model, platform.geometry,
-                                             config.stroke_target)
-        except StrokeTargetError as exc:
-            raise InputError(f"{name}: {exc}") from None
+        result = _run_mpc(name, params, motion, config, platform, setup, param_file)
     else:
-        run = runner(motion, params, setup, config.model)
-    poses = run_poses(run, setup)
-    check_run_limits(run, poses, platform, name)
-    return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config),
-                           float(params.trans_scale), param_file)
+        runner = RUNNERS[family]
+        if config.stroke_target is not None:
+            # The cascade takes the split loops' gain for the target: scaling through the servo
+            # model would cost a platform simulation per trial for a difference of a few counts.
+            try:
+                params, run, _ = scale_to_stroke(runner, params, motion, setup, config.model, platform.geometry,
+                                                 config.stroke_target)
+            except StrokeTargetError as exc:
+                raise InputError(f"{name}: {exc}") from None
+        else:
+            run = runner(motion, params, setup, config.model)
+        if name == "ssc-cascade":
+            run = sensor_state_controller(motion, params, setup, config.model, make_plant(platform, config))
+        poses = run_poses(run, setup)
+        check_run_limits(run, poses, platform, name)
+        result = AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config),
+                                 float(params.trans_scale), param_file)
+    if config.platform_model and result.run.actual_poses is None:
+        result = on_platform_model(result, config, platform, setup)
+    return result
+
+
+def make_plant(platform: Platform, config: SimulationConfig) -> ServoPlatform:
+    """The platform model: the servo axes with the configured card profile and gains.
+
+    Parameters
+    ----------
+    platform : Platform
+        The platform.
+    config : SimulationConfig
+        Rate, card profile and gains files.
+
+    Returns
+    -------
+    plant : ServoPlatform
+        Stepped at the cueing rate.
+    """
+    profile = load_card_profile(config.card_path or default_card_path())
+    gains = load_gains(config.gains_path or default_gains_path())
+    return ServoPlatform(platform, profile, CardGains(gains.kp, gains.kd, gains.ki), 1.0 / config.rate_hz)
+
+
+def on_platform_model(result: AlgorithmResult, config: SimulationConfig, platform: Platform,
+                      setup: SimulatorSetup) -> AlgorithmResult:
+    """Score a run on the motion the simulated platform actually makes of its commanded poses.
+
+    Parameters
+    ----------
+    result : AlgorithmResult
+        A run scored on its commanded motion.
+    config : SimulationConfig
+        Settings.
+    platform : Platform
+        The platform.
+    setup : SimulatorSetup
+        Head on the platform.
+
+    Returns
+    -------
+    result : AlgorithmResult
+        The same commanded motion with the actual head motion, sensor-states and scores.
+    """
+    actual = make_plant(platform, config).respond(result.poses)
+    f_h, w_h = pose_head_motion(result.run.time_s, actual, setup.head_m)
+    s_sim = sensor_states(config.model, f_h, w_h, 1.0 / config.rate_hz)
+    run = replace(result.run, head_specific_force=f_h, head_angular_rate=w_h, s_sim=s_sim, actual_poses=actual)
+    return replace(result, run=run, scores=_scores(run, config))
 
 
 def _scores(run: CueingRun, config: SimulationConfig) -> dict[str, ChannelScores]:
@@ -396,6 +464,10 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
             "parameters": res.run.parameters,
             "trans_scale": res.trans_scale,
             "solver": res.solver,
+            "tracking": None if res.run.actual_poses is None else {
+                "peak_pose_error_m": float(np.abs(res.run.actual_poses[:, :3] - res.poses[:, :3]).max()),
+                "peak_attitude_error_rad": float(np.abs(res.run.actual_poses[:, 3:] - res.poses[:, 3:]).max()),
+            },
             "stroke_use": res.stroke_use.tolist(),
             "peak_stroke_use": float(res.stroke_use.max()),
             "peak_tilt_rate_deg_s": float(np.degrees(tilt_rate)),
@@ -432,6 +504,7 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         "margin_warnings": margin_warnings(config.model, config.margin_otolith, config.margin_canal),
         "weights": {"alpha": config.alpha, "beta": config.beta},
         "stroke_target": config.stroke_target,
+        "platform_model": config.platform_model,
         "head_offset_m": np.asarray(config.head_offset_m).tolist(),
         "rotation_centre_m": np.asarray(config.rotation_centre_m).tolist(),
         "algorithms": algos,
