@@ -204,6 +204,12 @@ def test_tune_cueing_writes_a_loadable_file_never_worse_on_training(tmp_path: Pa
     assert code == 0, text
     code, text = run("tune-cueing", "-a", "cwa", "--train", "nope", "--holdout", "tm1", "-o", str(tmp_path / "c"))
     assert code == 1 and "neither a motion file nor a bundled motion" in text and not (tmp_path / "c").exists()
+    # A narrower search range keeps every multiplier inside it.
+    code, text = run(*args, "--range", "1.2", "-o", str(tmp_path / "d"))
+    assert code == 0, text
+    narrow = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert narrow["search_range"] == 1.2 and doc["search_range"] == 4.0
+    assert all(1 / 1.2 - 1e-9 <= m <= 1.2 + 1e-9 for m in narrow["multipliers"].values())
 
 
 def test_cli_offers_exactly_the_algorithms_simulate_knows() -> None:

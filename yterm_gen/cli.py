@@ -861,9 +861,11 @@ def _motion_arg(value: str) -> Path:
               help="Nelder-Mead budget (objective evaluations).")
 @click.option("--rate", type=click.FloatRange(10.0, 2000.0), default=100.0, show_default=True,
               help="Cueing and evaluation rate [Hz].")
+@click.option("--range", "search_range", type=click.FloatRange(1.1, 100.0), default=4.0, show_default=True,
+              help="Search each multiplier within 1/RANGE .. RANGE of the starting file's value.")
 def tune_cueing_cmd(algorithm: str, train: tuple[str, ...], holdout: tuple[str, ...], output: Path,
                     platform_path: Path | None, model: str, params_file: Path | None, stroke_use_max: float,
-                    evaluations: int, rate: float) -> None:
+                    evaluations: int, rate: float, search_range: float) -> None:
     """Tune a cueing algorithm's parameters on the indicators, judged on held-out motions.
 
     Minimises the weighted otolith and canal MAG_TOTAL and VAR_TOTAL (false cues weighted 2)
@@ -886,7 +888,8 @@ def tune_cueing_cmd(algorithm: str, train: tuple[str, ...], holdout: tuple[str, 
                               {algorithm: params_file})
     train_m = [read_vehicle_motion(_motion_arg(m)) for m in train]
     hold_m = [read_vehicle_motion(_motion_arg(m)) for m in holdout]
-    result = tune(algorithm, train_m, hold_m, config, plat, ceiling=stroke_use_max, max_evaluations=evaluations)
+    result = tune(algorithm, train_m, hold_m, config, plat, ceiling=stroke_use_max, max_evaluations=evaluations,
+                  search_range=search_range)
     rep = result["report"]
     with staged_outputs(output) as stage:
         (stage / f"{algorithm}.toml").write_text(result["file_text"])

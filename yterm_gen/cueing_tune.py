@@ -10,7 +10,7 @@ motions the worst one leads (plus a tenth of the mean's change), so that one mot
 cannot buy another's loss.
 
 The search varies a few parameters of the algorithm's file (``TUNABLE``) by multipliers on their
-file values, in log space within [1/4, 4], with Nelder-Mead (scipy): the objective is noisy at
+file values, in log space within [1/R, R] (R = 4 unless given), with Nelder-Mead (scipy): the objective is noisy at
 class boundaries and has no useful gradient. The result is judged on motions held out of the
 training. Every evaluation writes a parameter file and loads it through the same validation as
 ``simulate`` and ``compile``, so what is tuned is what they will read.
@@ -40,7 +40,8 @@ TUNABLE = {
     "ssc": ("trans_gain", "trans_hp_wn", "washout_wn", "tilt_bandwidth", "rot_gain"),
     "mpc": ("false_weight", "weight_position", "weight_attitude", "weight_acceleration", "weight_force"),
 }
-BOUND = math.log(4.0)
+#: Default search range of the multipliers: 1/4 .. 4.
+DEFAULT_RANGE = 4.0
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,8 @@ def relative(s: Score | None, base: Score, ceiling: float) -> float:
 
 
 def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion], config: SimulationConfig,
-         platform: Platform, *, ceiling: float, max_evaluations: int = 60) -> dict[str, Any]:
+         platform: Platform, *, ceiling: float, max_evaluations: int = 60,
+         search_range: float = DEFAULT_RANGE) -> dict[str, Any]:
     """Search the algorithm's parameters on ``train``; report on ``train`` and ``holdout``.
 
     Parameters
@@ -121,12 +123,15 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
         Largest peak stroke use allowed.
     max_evaluations : int
         Nelder-Mead budget (objective evaluations).
+    search_range : float
+        Multipliers are searched within ``1/search_range .. search_range``.
 
     Returns
     -------
     result : dict
         ``file_text`` (the tuned parameter file) and the JSON-ready report.
     """
+    bound = math.log(search_range)
     base_file = params_path(algorithm, config.param_files.get(algorithm))
     keys = TUNABLE[algorithm]
     base_train = [score(algorithm, m, config, platform, base_file) for m in train]
@@ -139,7 +144,7 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
         trial = Path(tmp) / f"{algorithm}.toml"
 
         def evaluate(x: np.ndarray, motions: list[VehicleMotion]) -> list[Score | None]:
-            mult = {k: math.exp(float(np.clip(v, -BOUND, BOUND))) for k, v in zip(keys, x, strict=True)}
+            mult = {k: math.exp(float(np.clip(v, -bound, bound))) for k, v in zip(keys, x, strict=True)}
             trial.write_text(param_file_text(algorithm, base_file, mult, "trial"))
             return [score(algorithm, m, config, platform, trial) for m in motions]
 
@@ -154,7 +159,7 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
         simplex = np.vstack([x0] + [x0 + 0.4 * np.eye(len(keys))[i] for i in range(len(keys))])
         opt = minimize(objective, x0, method="Nelder-Mead",
                        options={"maxfev": max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
-        x = np.clip(opt.x, -BOUND, BOUND)
+        x = np.clip(opt.x, -bound, bound)
         best = objective(x)
         if best >= objective(x0):
             x, best = x0, 1.0  # no improvement found: keep the file's values
@@ -174,7 +179,8 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
     report = {
         "schema": "ytgen-tune-cueing/1", "algorithm": algorithm, "start_file": base_file.name,
         "vestibular_model": config.model.name, "weights": {"alpha": config.alpha, "beta": config.beta},
-        "stroke_use_ceiling": ceiling, "evaluations": int(opt.nfev), "multipliers": mult,
+        "stroke_use_ceiling": ceiling, "evaluations": int(opt.nfev), "search_range": search_range,
+        "multipliers": mult,
         "train": rows(train, base_train, tuned_train), "holdout": rows(holdout, base_hold, tuned_hold),
     }
     note = (f"train {', '.join(m.name for m in train)}; held out {', '.join(m.name for m in holdout)}; "
