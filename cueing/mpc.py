@@ -647,6 +647,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
         warm = None
         if z_prev is not None:
             warm_u = np.concatenate([z_prev[nu:nU], np.zeros(nu)])
+        z_ok: FloatArray | None = None  # the last solution of this step, should a re-linearised solve fail
         for attempt in range(RELINEARISE_MAX + 1):
             qbar = lin[:, pq]
             Lbar, G = _leg_linearisation(qbar, setup, geom)
@@ -717,7 +718,9 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
             times.append(time.perf_counter() - t0)
             iters.append(res.iterations)
             if res.z is None:
+                res = SolveResult(z_ok, res.iterations, res.status) if z_ok is not None else res
                 break
+            z_ok = res.z
             # Re-linearise about this plan while it leaves the stroke budget by more than the tolerance.
             cand = np.einsum("nxy,y->nx", Phi, x) + np.einsum("nxu,u->nx", Gam, res.z[:nU])
             half = np.einsum("nxy,y->nx", Phi_h, x) + np.einsum("nxu,u->nx", Gam_h, res.z[:nU])

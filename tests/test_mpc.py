@@ -152,3 +152,27 @@ def test_parameter_file_is_validated(tmp_path: Path) -> None:
     bad.write_text(text.replace('terminal_rest = { value = 1', 'terminal_rest = { value = 2'))
     with pytest.raises(ConfigError, match="terminal_rest"):
         load_params("mpc", bad)
+
+
+def test_a_failed_step_keeps_to_the_previous_plan_and_a_failed_start_is_refused(
+        params: MPCParams, setup: SimulatorSetup, platform: Platform, monkeypatch: pytest.MonkeyPatch) -> None:
+    from cueing import mpc
+
+    calls = {"n": 0}
+
+    def flaky(qp: mpc.CondensedQP, warm: np.ndarray | None) -> mpc.SolveResult:
+        calls["n"] += 1
+        if calls["n"] % 4 == 0:
+            return mpc.SolveResult(None, 0, "forced failure")
+        return mpc.solve_daqp(qp, warm)
+
+    monkeypatch.setitem(mpc.SOLVERS, "flaky", flaky)
+    motion = _delayed_step(duration_s=6.0)
+    run, stats = _run(motion, params, setup, platform, solver="flaky")
+    assert stats.failed > 0
+    report = check_trajectory(run.time_s, run_poses(run, setup), platform.geometry, platform.actuator,
+                              platform.joints, platform.moving_body("max"))
+    assert report.ok
+    monkeypatch.setitem(mpc.SOLVERS, "never", lambda qp, warm: mpc.SolveResult(None, 0, "infeasible"))
+    with pytest.raises(mpc.MPCError, match=r"first predictive-cueing step at t = 0.00 s.*infeasible"):
+        _run(motion, params, setup, platform, solver="never")

@@ -38,7 +38,7 @@ from yterm_gen.simulate import SimulationConfig, simulate
 TUNABLE = {
     "cwa": ("trans_wn", "trans_wb", "tilt_wn", "rot_wn"),
     "ssc": ("trans_gain", "trans_hp_wn", "washout_wn", "tilt_bandwidth", "rot_gain"),
-    "mpc": ("false_weight", "weight_position", "weight_attitude", "weight_acceleration", "weight_force"),
+    "mpc": ("false_weight", "excess_quadratic", "weight_jerk", "weight_position", "weight_force"),
 }
 #: Default search range of the multipliers: 1/4 .. 4.
 DEFAULT_RANGE = 4.0
