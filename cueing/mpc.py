@@ -447,8 +447,8 @@ def _force_linearisation(q: FloatArray, rates: FloatArray, acc: FloatArray, setu
 
 def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: SimulatorSetup,
                             model: VestibularModel, geom: PlatformGeometry, actuator: Actuator,
-                            body: RigidBody, *, prediction: str = "oracle",
-                            solver: str = "daqp") -> tuple[CueingRun, SolveStats]:
+                            body: RigidBody, *, prediction: str = "oracle", solver: str = "daqp",
+                            force_limit_n: float | None = None) -> tuple[CueingRun, SolveStats]:
     """Run the predictive cueing on a uniformly sampled head motion.
 
     Parameters
@@ -471,6 +471,9 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
         ``oracle`` (future vehicle motion known) or ``causal`` (current motion held).
     solver : str
         QP backend (``SOLVERS``); ``daqp`` unless comparing.
+    force_limit_n : float, optional
+        Leg force the drive can deliver, when below the actuator's peak rating (the servo's
+        torque limit); ``force_use`` applies to the smaller of the two.
 
     Returns
     -------
@@ -596,7 +599,8 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     v_leg = params.speed_use * actuator.speed_max_m_s
     a_stop = float(params.stop_accel_m_s2)
     n_rows = 6 * N + 12 * N + 18 * N + 8 * N + rest_idx.size + 6 * N + 6 * N
-    f_max = params.force_use * actuator.force_peak_n
+    f_cap = actuator.force_peak_n if force_limit_n is None else min(actuator.force_peak_n, float(force_limit_n))
+    f_max = params.force_use * f_cap
     A_full = np.zeros((n_rows, nz))
     r_sl, r_dz, r_leg, r_box, r_rest = 0, 6 * N, 18 * N, 36 * N, 44 * N
     A_full[r_sl:r_dz, nU:iE] = np.eye(6 * N)

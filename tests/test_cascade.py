@@ -87,3 +87,21 @@ def test_simulate_cascade_and_platform_model(tmp_path: Path) -> None:
     a = ideal["algorithms"]["cwa"]["indicators"]["otolith"]["x"]["mag"]["scaled"]
     b = doc["algorithms"]["cwa"]["indicators"]["otolith"]["x"]["mag"]["scaled"]
     assert a != b and abs(a - b) < 0.1 * a
+
+
+def test_predictive_plans_stay_within_what_the_drive_delivers(tmp_path: Path, platform: Platform) -> None:
+    # The actuator's peak force rating is above what the DAC's full range gives through the
+    # amplifier (as the servo model reads it): a plan that used the rating saturated the drive and
+    # left its path by 77 mm. Planned against the drive, the platform tracks it within a few mm,
+    # under the card's 5 mm error limit.
+    from yterm_gen.simulate import SimulationConfig, drive_force_limit
+
+    vm = MODEL
+    config = SimulationConfig(100.0, vm, vm.margin_otolith, vm.margin_canal, "preset", np.zeros(3), np.zeros(3), 0.6)
+    assert drive_force_limit(platform, config) < 0.7 * platform.actuator.force_peak_n
+    out = tmp_path / "s"
+    result = CliRunner().invoke(main, ["simulate", str(data_path("motions", "combined.csv")), "-a", "mpc",
+                                       "--platform-model", "--stroke-use", "0.6", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["algorithms"]["mpc"]["tracking"]["peak_pose_error_m"] < 4e-3

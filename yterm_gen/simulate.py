@@ -27,7 +27,7 @@ from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
-from yterm_gen.servo.model import CardGains
+from yterm_gen.servo.model import CardGains, axis_parameters
 from yterm_gen.servo.platform_sim import ServoPlatform
 from yterm_gen.tables import check_time, format_columns, read_table
 from yterm_gen.trajectories import POSE_HEADERS
@@ -262,6 +262,32 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
     return result
 
 
+def drive_force_limit(platform: Platform, config: SimulationConfig) -> float:
+    """The leg force the servo can deliver at the card's largest torque limit [N].
+
+    The DAC's full range through the amplifier and motor as the servo model reads them
+    (:func:`~yterm_gen.servo.model.axis_parameters`), through the screw. On the bundled platform
+    this is about 1 060 N, below the actuator's 1 676 N peak rating: a plan that used the rating
+    saturated the drive and left its path by 77 mm on the platform model.
+
+    Parameters
+    ----------
+    platform : Platform
+        Motor, screw, amplifier.
+    config : SimulationConfig
+        Card profile.
+
+    Returns
+    -------
+    force : float
+        Largest leg force [N].
+    """
+    params = axis_parameters(platform, load_card_profile(config.card_path or default_card_path()))
+    a = platform.actuator
+    torque = params.torque_limit_v * params.torque_per_volt
+    return float(torque * 2.0 * np.pi * a.efficiency / a.lead_m)
+
+
 def make_plant(platform: Platform, config: SimulationConfig) -> ServoPlatform:
     """The platform model: the servo axes with the configured card profile and gains.
 
@@ -326,7 +352,8 @@ def _run_mpc(name: str, params: MPCParams, motion: VehicleMotion, config: Simula
     prediction = "causal" if name == "mpc-causal" else "oracle"
     try:
         run, stats = model_predictive_cueing(motion, params, setup, config.model, platform.geometry,
-                                             platform.actuator, platform.moving_body("max"), prediction=prediction)
+                                             platform.actuator, platform.moving_body("max"), prediction=prediction,
+                                             force_limit_n=drive_force_limit(platform, config))
     except MPCError as exc:
         raise InputError(f"{name}: {exc}") from None
     poses = run_poses(run, setup)
