@@ -77,6 +77,8 @@ def test_simulate_cascade_and_platform_model(tmp_path: Path) -> None:
     assert set(doc["algorithms"]) == {"cwa", "ssc", "ssc-cascade"}
     for a in doc["algorithms"].values():
         assert a["tracking"]["peak_pose_error_m"] > 0
+    page = (out / "report.html").read_text()
+    assert "Platform model: commanded against reached poses" in page and "scored on the platform model" in page
     plain = tmp_path / "p"
     result = CliRunner().invoke(main, ["simulate", str(data_path("motions", "tm1.csv")), "-a", "cwa",
                                        "--stroke-use", "0.6", "-o", str(plain)])

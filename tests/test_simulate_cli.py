@@ -236,6 +236,8 @@ def test_simulate_predictive_cueing_reports_its_solver_and_keeps_the_budget(tmp_
     assert doc["algorithms"]["ssc"]["solver"] is None
     assert (out / "mpc-causal_pose.csv").exists()
     assert "mpc-causal oto x" in output
+    page = (out / "report.html").read_text()
+    assert "<h2>Predictive controller</h2>" in page and "scored on the commanded motion" in page
 
 
 def test_compile_uses_a_given_cueing_parameter_file(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -127,7 +128,8 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
              f"{doc['rate_hz']:g} Hz; vestibular model <b>{html.escape(doc['vestibular_model'])}</b> "
              f"({html.escape(doc['output_unit'])}); margins otolith {doc['margins']['otolith']:g}, canal "
              f"{doc['margins']['canal']:g} ({html.escape(doc['margins']['source'])}); false-cue weights "
-             f"alpha {doc['weights']['alpha']:g}, beta {doc['weights']['beta']:g}.</p>")]
+             f"alpha {doc['weights']['alpha']:g}, beta {doc['weights']['beta']:g}; scored on "
+             f"{'the platform model' if doc.get('platform_model') else 'the commanded motion'}.</p>")]
     for w in doc["margin_warnings"]:
         parts.append(f'<p class="warn">Warning: {html.escape(w)}</p>')
     unit = doc["output_unit"]
@@ -178,6 +180,20 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
                             [[n, f"{a['peak_stroke_use']:.1%}", a["trans_scale"], a["peak_tilt_rate_deg_s"],
                               a["totals"]["otolith"]["MAG_TOTAL"], a["totals"]["otolith"]["VAR_TOTAL"]]
                              for n, a in doc["algorithms"].items()], fmt="{:.3g}"))
+    solved = {n: a["solver"] for n, a in doc["algorithms"].items() if a.get("solver")}
+    if solved:
+        parts.append("<h2>Predictive controller</h2>")
+        parts.append(html_table(["algorithm", "steps", "QPs", "failed", "re-linearised", "iterations (mean)",
+                                 "solve mean (ms)", "solve max (ms)", "real time factor"],
+                                [[n, v["steps"], v["solves"], v["failed"], v["relinearised"], v["iterations_mean"],
+                                  1e3 * v["solve_time_mean_s"], 1e3 * v["solve_time_max_s"], v["real_time_factor"]]
+                                 for n, v in solved.items()], fmt="{:.3g}"))
+    tracked = {n: a["tracking"] for n, a in doc["algorithms"].items() if a.get("tracking")}
+    if tracked:
+        parts.append("<h2>Platform model: commanded against reached poses</h2>")
+        parts.append(html_table(["algorithm", "peak position difference (mm)", "peak attitude difference (deg)"],
+                                [[n, 1e3 * v["peak_pose_error_m"], math.degrees(v["peak_attitude_error_rad"])]
+                                 for n, v in tracked.items()], fmt="{:.3g}"))
     if doc["comparison"]:
         parts.append("<h2>Comparison (Table 3.1 style: (baseline - algorithm) / baseline, positive = better)</h2>")
         parts.append(html_table(["baseline", "algorithm", "sensor", "axis", "MAG false %", "MAG scaled %",
