@@ -248,9 +248,16 @@ def format_columns(headers: Sequence[str], columns: Sequence[FloatArray], format
     buf.write(",".join(headers) + "\n")
     if columns:
         arr = np.column_stack([np.asarray(c) for c in columns]) if len(columns) > 1 else np.asarray(columns[0])[:, None]
-        fmt = ",".join(formats)
-        np.savetxt(buf, arr, fmt=fmt, delimiter=",")
+        # The same printf formatting as np.savetxt, a block of rows per % operation (half the time).
+        line = ",".join(formats) + "\n"
+        for i in range(0, arr.shape[0], ROWS_PER_BLOCK):
+            chunk = arr[i:i + ROWS_PER_BLOCK]
+            buf.write((line * chunk.shape[0]) % tuple(chunk.ravel().tolist()))
     return buf.getvalue()
+
+
+#: Rows formatted per string operation in :func:`format_columns`.
+ROWS_PER_BLOCK = 512
 
 
 def atomic_write(path: Path, content: str | bytes) -> None:
