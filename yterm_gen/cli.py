@@ -461,6 +461,8 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
             (stage / f"{result.name}.report.html").write_text(result.report_html)
     for line in result.summary:
         click.echo(line)
+    for w in result.warnings:
+        click.echo(f"warning: {w}", err=True)
     click.echo(f"-> {output}/{result.name}.dmc, .annotated.txt, .manifest.json, .budget.txt")
 
 

@@ -27,7 +27,7 @@ from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
-from yterm_gen.servo.model import CardGains, axis_parameters
+from yterm_gen.servo.model import CardGains, drive_forces, torque_limit
 from yterm_gen.servo.platform_sim import ServoPlatform
 from yterm_gen.tables import check_time, format_columns, read_table
 from yterm_gen.trajectories import POSE_HEADERS
@@ -263,12 +263,13 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
 
 
 def drive_force_limit(platform: Platform, config: SimulationConfig) -> float:
-    """The leg force the servo can deliver at the card's largest torque limit [N].
+    """The leg force the drive delivers at the torque limit a compiled program sets [N].
 
-    The DAC's full range through the amplifier and motor as the servo model reads them
-    (:func:`~yterm_gen.servo.model.axis_parameters`), through the screw. On the bundled platform
-    this is about 1 060 N, below the actuator's 1 676 N peak rating: a plan that used the rating
-    saturated the drive and left its path by 77 mm on the platform model.
+    The smaller of the two readings of the amplifier gain's unit (:func:`drive_forces` at
+    :func:`torque_limit`, the TL that ``ytgen compile`` writes): on the bundled platform 835 N
+    if the gain is in A/V, as the servo model reads it, against the actuator's 1 676 N rating. A
+    plan that used the rating saturated the drive on the platform model and left its path by
+    77 mm on the combined sequence.
 
     Parameters
     ----------
@@ -282,10 +283,8 @@ def drive_force_limit(platform: Platform, config: SimulationConfig) -> float:
     force : float
         Largest leg force [N].
     """
-    params = axis_parameters(platform, load_card_profile(config.card_path or default_card_path()))
-    a = platform.actuator
-    torque = params.torque_limit_v * params.torque_per_volt
-    return float(torque * 2.0 * np.pi * a.efficiency / a.lead_m)
+    tl, _ = torque_limit(platform, load_card_profile(config.card_path or default_card_path()))
+    return float(min(drive_forces(platform, tl).values()))
 
 
 def make_plant(platform: Platform, config: SimulationConfig) -> ServoPlatform:

@@ -34,6 +34,7 @@ from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_f
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform, load_platform
+from yterm_gen.servo.model import drive_forces, torque_limit
 from yterm_gen.tables import read_table
 from yterm_gen.trajectories import is_length_table, is_pose_table, poses_from_table, read_lengths
 
@@ -77,6 +78,7 @@ class Compiled:
     summary: list[str]
     manifest: dict[str, Any]
     report_html: str | None = None
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -260,7 +262,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     contour_s = float(seg.boundaries[-1] * sp)
     log = plan_logging(opts.log, list(platform.card_axes), contour_s + 2.0 * lead["time_s"] + 2.0, profile)
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
-    tl, tl_note = _torque_limit(platform, profile)
+    tl, tl_note = torque_limit(platform, profile)
+    drive, drive_warnings = _drive_check(report, check_t, platform, tl)
     if gains.error_limit_counts > profile["servo.error_limit_max"]:
         raise FitError(f"{gains.path}: error limit {gains.error_limit_counts} counts beyond "
                        f"{profile.describe('servo.error_limit_max')}")
@@ -310,6 +313,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
     manifest["contour"]["data"] = {"strategy": strategy}
+    manifest["drive"] = drive
     if data_csv is not None:
         manifest["contour"]["data"].update({
             "file": f"{name}.contour.csv", "sha256": hashlib.sha256(data_csv.encode("ascii")).hexdigest(),
@@ -331,7 +335,36 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         from yterm_gen.report import simulate_report
 
         report_html = simulate_report(traj.cueing_doc, traj.cueing_results)
-    return Compiled(name, files, summary_lines, manifest, report_html)
+    return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings)
+
+
+def _drive_check(report: Any, time_s: FloatArray, platform: Platform, tl: float) -> tuple[dict[str, Any], list[str]]:
+    """The leg force the drive gives at the program's TL, under both readings of the amplifier gain.
+
+    TL is chosen so that the larger reading cannot exceed the actuator's peak force. Under the
+    smaller reading the drive gives less: a leg that needs more than that saturates the servo,
+    its following error grows and the card's error limit stops the run. That is a warning, not a
+    refusal: which reading is right is for the amplifier's manual to say.
+    """
+    gain = float(platform.amplifier_gain.value)
+    force = drive_forces(platform, tl)
+    doc: dict[str, Any] = {"torque_limit_v": tl, "force_at_tl_n": force, "amplifier_gain_status":
+                           platform.amplifier_gain.status, "peak_leg_force_n": None}
+    warnings: list[str] = []
+    forces = getattr(report, "forces_n", None)
+    if forces is None or not forces.size:
+        return doc, warnings
+    k, leg = np.unravel_index(int(np.argmax(np.abs(forces))), forces.shape)
+    peak = float(abs(forces[k, leg]))
+    doc["peak_leg_force_n"] = peak
+    low_unit = min(force, key=force.get)
+    if peak > force[low_unit]:
+        warnings.append(f"leg {leg + 1} needs {peak:.0f} N at t = {float(time_s[k]):.3f} s; at TL {tl:g} V the drive "
+                        f"gives {force[low_unit]:.0f} N if the amplifier gain {gain:g} is in {low_unit} "
+                        f"({platform.amplifier_gain.status}), {max(force.values()):.0f} N if in "
+                        f"{max(force, key=force.get)}: the servo may saturate and the error limit stop the run; "
+                        "confirm the amplifier gain")
+    return doc, warnings
 
 
 def data_array_names(platform: Platform) -> list[str]:
@@ -424,22 +457,6 @@ def _lead_move(delta: NDArray[np.int64], platform: Platform, opts: CompileOption
     return {"speed": speeds.tolist(), "accel": accels.tolist(), "distance": d.astype(np.int64).tolist(),
             "time_s": t, "speed_m_s": opts.lead_speed_fraction * platform.actuator.speed_max_m_s,
             "accel_m_s2": opts.lead_accel_m_s2}
-
-
-def _torque_limit(platform: Platform, profile: CardProfile) -> tuple[float, str]:
-    """TL [V]: the DAC voltage of the peak actuator force, read with the conservative amplifier scaling."""
-    a = platform.actuator
-    torque_for_force = a.force_peak_n / (a.radians_per_metre * a.efficiency)
-    torque = min(torque_for_force, a.motor_peak_torque_n_m)
-    gain = float(platform.amplifier_gain.value)
-    per_volt_candidates = {"N*m/V": gain, "A/V": gain * platform.motor_torque_constant_n_m_a}
-    per_volt = max(per_volt_candidates.values())
-    res = profile["servo.torque_limit_resolution_v"]
-    tl = min(math.floor(torque / per_volt / res) * res, profile["servo.torque_limit_max_v"])
-    note = (f"{torque:.3f} N m (min of peak force {a.force_peak_n:g} N and motor peak torque) at "
-            f"{per_volt:.3f} N m/V, the larger reading of amplifier gain {gain:g} "
-            f"({platform.amplifier_gain.given_unit}, {platform.amplifier_gain.status})")
-    return round(tl, 4), note
 
 
 def _template_values(name: str, platform: Platform, profile: CardProfile, gains: Gains, seg: Segmentation,

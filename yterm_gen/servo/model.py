@@ -330,3 +330,72 @@ class AxisSimulator:
 def with_torque_limit(params: AxisParameters, volts: float) -> AxisParameters:
     """A copy with another DAC clip."""
     return replace(params, torque_limit_v=volts)
+
+
+def amplifier_torque_per_volt(platform: Platform) -> dict[str, float]:
+    """Motor torque per DAC volt under both readings of the amplifier gain's unit [N m / V].
+
+    Parameters
+    ----------
+    platform : Platform
+        Amplifier gain and motor torque constant.
+
+    Returns
+    -------
+    per_volt : dict
+        ``{"N*m/V": gain, "A/V": gain * Kt}``.
+    """
+    gain = float(platform.amplifier_gain.value)
+    return {"N*m/V": gain, "A/V": gain * platform.motor_torque_constant_n_m_a}
+
+
+def torque_limit(platform: Platform, profile: CardProfile) -> tuple[float, str]:
+    """TL [V]: the DAC voltage of the peak actuator force, read with the conservative amplifier scaling.
+
+    The larger torque-per-volt reading is used, so that neither reading lets a leg exceed its
+    peak force rating (or the motor its peak torque).
+
+    Parameters
+    ----------
+    platform : Platform
+        Actuator ratings, amplifier, motor.
+    profile : CardProfile
+        TL resolution and maximum.
+
+    Returns
+    -------
+    tl : float
+        Torque limit [V], rounded down to the card's resolution.
+    note : str
+        How it was chosen (for the manifest).
+    """
+    a = platform.actuator
+    torque_for_force = a.force_peak_n / (a.radians_per_metre * a.efficiency)
+    torque = min(torque_for_force, a.motor_peak_torque_n_m)
+    per_volt = max(amplifier_torque_per_volt(platform).values())
+    res = profile["servo.torque_limit_resolution_v"]
+    tl = min(math.floor(torque / per_volt / res) * res, profile["servo.torque_limit_max_v"])
+    gain = float(platform.amplifier_gain.value)
+    note = (f"{torque:.3f} N m (min of peak force {a.force_peak_n:g} N and motor peak torque) at "
+            f"{per_volt:.3f} N m/V, the larger reading of amplifier gain {gain:g} "
+            f"({platform.amplifier_gain.given_unit}, {platform.amplifier_gain.status})")
+    return round(tl, 4), note
+
+
+def drive_forces(platform: Platform, tl_v: float) -> dict[str, float]:
+    """Leg force the drive gives at a torque limit, under both readings of the amplifier gain [N].
+
+    Parameters
+    ----------
+    platform : Platform
+        Amplifier, motor, screw.
+    tl_v : float
+        Torque limit (DAC clip) [V].
+
+    Returns
+    -------
+    force : dict
+        Per reading (``"N*m/V"``, ``"A/V"``), the leg force at full torque.
+    """
+    a = platform.actuator
+    return {k: tl_v * v * a.radians_per_metre * a.efficiency for k, v in amplifier_torque_per_volt(platform).items()}
