@@ -12,7 +12,7 @@ the commanded motion (the thesis's Table 3.1, unity platform) and the platform m
 * ``..._cross_<model>_mpc_vs_ssc_false``: the same, scored with another vestibular model
   (cross-model evaluation: the controllers were designed and tuned on afferent-ym);
 * ``<motion>_<setting>_tuning_<algorithm>``: change of the weighted totals from tuning, as the
-  tune-cueing objective measures it (mean of otolith and canal MAG_TOTAL and VAR_TOTAL ratios) [%].
+  tune-cueing objective measures it (mean of the MAG_TOTAL and VAR_TOTAL ratios, otolith plus canal) [%].
 
 Usage: ``python benchmarks/cueing_tables.py [--tuned DIR] [--out DIR]``.
 """
@@ -65,11 +65,11 @@ def false_sum(doc: dict, algo: str, model: str | None = None) -> float:
 
 def objective(after: dict, before: dict, algo: str) -> float:
     ratios = []
-    for organ in ("otolith", "canal"):
-        for total in ("MAG_TOTAL", "VAR_TOTAL"):
-            b = before["algorithms"][algo]["totals"][organ][total]
-            if b > 1e-12:
-                ratios.append(after["algorithms"][algo]["totals"][organ][total] / b)
+    for total in ("MAG_TOTAL", "VAR_TOTAL"):
+        b = sum(before["algorithms"][algo]["totals"][organ][total] for organ in ("otolith", "canal"))
+        a = sum(after["algorithms"][algo]["totals"][organ][total] for organ in ("otolith", "canal"))
+        if b > 1e-12:
+            ratios.append(a / b)
     return sum(ratios) / len(ratios)
 
 

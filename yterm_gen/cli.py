@@ -870,10 +870,11 @@ def tune_cueing_cmd(algorithm: str, train: tuple[str, ...], holdout: tuple[str, 
                     evaluations: int, rate: float, search_range: float) -> None:
     """Tune a cueing algorithm's parameters on the indicators, judged on held-out motions.
 
-    Minimises the weighted otolith and canal MAG_TOTAL and VAR_TOTAL (false cues weighted 2)
-    relative to the starting parameters, on the worst training motion, with the peak stroke
-    use kept under the ceiling. Writes OUT/<algorithm>.toml (use it with simulate --cwa-params,
-    --ssc-params or --mpc-params, or compile --cueing-params) and OUT/summary.json with before/after on the training and held-out motions.
+    Minimises MAG_TOTAL and VAR_TOTAL (false cues weighted 2, otolith plus canal) relative to
+    the starting parameters, on the worst training motion, with the peak stroke use kept under
+    the ceiling. Writes OUT/<algorithm>.toml (use it with simulate --cwa-params, --ssc-params or
+    --mpc-params, or compile --cueing-params) and OUT/summary.json with before/after on the
+    training and held-out motions.
     See docs/cueing.md.
     """
     import numpy as np

@@ -97,8 +97,9 @@ def relative(s: Score | None, base: Score, ceiling: float) -> float:
     """The objective of one run against the untuned run on the same motion (1 = no change)."""
     if s is None:
         return 10.0
-    parts = [(s.mag_oto, base.mag_oto), (s.var_oto, base.var_oto), (s.mag_scc, base.mag_scc),
-             (s.var_scc, base.var_scc)]
+    # Otolith and canal totals share a unit (spikes, spikes/s for a firing-rate model), so they are
+    # added before the ratio: a ratio of a near-zero canal total alone would swamp the objective.
+    parts = [(s.mag_oto + s.mag_scc, base.mag_oto + base.mag_scc), (s.var_oto + s.var_scc, base.var_oto + base.var_scc)]
     ratios = [a / b for a, b in parts if b > 1e-12]
     value = float(np.mean(ratios)) if ratios else 1.0
     return value + 10.0 * max(0.0, s.peak_stroke_use - ceiling)
