@@ -1,4 +1,4 @@
-"""The thesis's Sensor-State Controller, split loops (its Figure 3.6), causal and discrete.
+"""The thesis's Sensor-State Controller in split loops (its Figure 3.6) or cascade loops, causal and discrete.
 
 The controller closes a loop on the vestibular response: the error
 ``e = s_ref - s_sim`` between the vehicle's and the simulator's sensor-states drives three
