@@ -31,9 +31,10 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 from click.testing import CliRunner
 
 from yterm_gen.cli import main as cli
+from yterm_gen.cueing_tune import Score, relative
 from yterm_gen.resources import data_path
+from yterm_gen.simulate import ALGORITHMS
 
-ALGORITHMS = ("cwa", "ssc", "ssc-cascade", "mpc", "mpc-causal")
 MOTIONS = ("combined", "lane-change")
 CROSS_MODELS = ("young-meiry", "telban-cardullo")
 
@@ -64,13 +65,15 @@ def false_sum(doc: dict, algo: str, model: str | None = None) -> float:
 
 
 def objective(after: dict, before: dict, algo: str) -> float:
-    ratios = []
-    for total in ("MAG_TOTAL", "VAR_TOTAL"):
-        b = sum(before["algorithms"][algo]["totals"][organ][total] for organ in ("otolith", "canal"))
-        a = sum(after["algorithms"][algo]["totals"][organ][total] for organ in ("otolith", "canal"))
-        if b > 1e-12:
-            ratios.append(a / b)
-    return sum(ratios) / len(ratios)
+    """tune-cueing's objective of one run against another, from their summaries (no stroke penalty)."""
+
+    def score(doc: dict) -> Score:
+        a = doc["algorithms"][algo]
+        t = a["totals"]
+        return Score(t["otolith"]["MAG_TOTAL"], t["otolith"]["VAR_TOTAL"], t["canal"]["MAG_TOTAL"],
+                     t["canal"]["VAR_TOTAL"], a["peak_stroke_use"])
+
+    return relative(score(after), score(before), ceiling=1.0)
 
 
 def table(doc: dict, title: str) -> list[str]:

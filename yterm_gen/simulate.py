@@ -249,7 +249,7 @@ def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, pl
                                                  config.stroke_target)
             except StrokeTargetError as exc:
                 raise InputError(f"{name}: {exc}") from None
-        else:
+        elif name != "ssc-cascade":
             run = runner(motion, params, setup, config.model)
         if name == "ssc-cascade":
             run = sensor_state_controller(motion, params, setup, config.model, make_plant(platform, config))

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kinematics import check_trajectory, forward_kinematics_trajectory, leg_lengths
+from kinematics import LimitReport, check_trajectory, forward_kinematics_trajectory, leg_lengths
 from yterm_gen import __version__
 from yterm_gen.card import CardProfile, load_card_profile
 from yterm_gen.compiler.assemble import (
@@ -338,7 +338,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings)
 
 
-def _drive_check(report: Any, time_s: FloatArray, platform: Platform, tl: float) -> tuple[dict[str, Any], list[str]]:
+def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,
+                 tl: float) -> tuple[dict[str, Any], list[str]]:
     """The leg force the drive gives at the program's TL, under both readings of the amplifier gain.
 
     TL is chosen so that the larger reading cannot exceed the actuator's peak force. Under the
@@ -351,7 +352,7 @@ def _drive_check(report: Any, time_s: FloatArray, platform: Platform, tl: float)
     doc: dict[str, Any] = {"torque_limit_v": tl, "force_at_tl_n": force, "amplifier_gain_status":
                            platform.amplifier_gain.status, "peak_leg_force_n": None}
     warnings: list[str] = []
-    forces = getattr(report, "forces_n", None)
+    forces = report.forces_n
     if forces is None or not forces.size:
         return doc, warnings
     k, leg = np.unravel_index(int(np.argmax(np.abs(forces))), forces.shape)
