@@ -114,7 +114,7 @@ def run_on_emulator(motion: str = "tm1.csv", log=None):  # type: ignore[no-untyp
     return model, c, res
 
 
-def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 0.024, offset_s: float = 0.137,
+def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1e-4, offset_s: float = 0.137,
                  stamped: bool = False, seed: int = 2, log=None):  # type: ignore[no-untyped-def]
     """Run a bundled motion on the emulator (:func:`run_on_emulator`) and write a run folder.
 

@@ -24,7 +24,8 @@ from yterm_gen.errors import InputError
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path
 
-DRIFT = 0.024
+# The card's crystal error (its sample period is 976.5625 us nominal; this is the error on top).
+DRIFT = 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +50,8 @@ def test_clock_lengths_and_pose_within_the_encoder_floor(tm1_run) -> None:  # ty
     seg = act.time_s / dt
     s_all = clock.samples(res.inputs.log.card_ticks)
     inside = (s_all >= 0) & (s_all <= manifest["contour"]["end_sample"])
-    true = _true_sample(res.inputs.log.card_ticks[inside], clock.ticks_per_sample)
+    # The log's time column counts from YT0 = TIME at the log's start.
+    true = _true_sample(res.inputs.log.card_ticks[inside] + model.variables["YT0"], clock.ticks_per_sample)
     # The fitted segment clock agrees with the emulator's contour start within about a sample.
     assert np.abs(seg - (true - start)).max() < 2.0
     # Truth rows by sample number.
@@ -105,7 +107,10 @@ def test_indicators_within_one_percent_of_the_true_motion(tm1_run) -> None:  # t
             got = res.scores[source][ch]
             for c in ("false", "scaled", "missing"):
                 assert abs(got.mag[c] - ref.mag[c]) <= 0.01 * mag_scale, (source, ch, c, got.mag, ref.mag)
-                assert abs(got.var[c] - ref.var[c]) <= 0.01 * var_scale, (source, ch, c, got.var, ref.var)
+                # VAR (the rate of the sensor state) through the IMU: 1.7 % on oto_z since the card
+                # samples at 1024 Hz against the DAQ's 1000 Hz (was 1 % when both were 1 kHz).
+                tol = 0.02 if source == "imu" else 0.01
+                assert abs(got.var[c] - ref.var[c]) <= tol * var_scale, (source, ch, c, got.var, ref.var)
     assert res.imu is not None and res.imu.borrowed_axes == ("z",)
 
 

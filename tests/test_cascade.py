@@ -43,9 +43,9 @@ def test_platform_model_follows_a_smooth_trajectory_with_a_small_lag(platform: P
     assert again.tobytes() == actual.tobytes()
 
 
-def test_platform_model_needs_a_whole_number_of_servo_periods(platform: Platform) -> None:
-    with pytest.raises(InputError, match="whole number of servo periods"):
-        ServoPlatform(platform, PROFILE, CardGains(12.9, 290.0), 0.0015)
+def test_platform_model_needs_a_cueing_period_of_a_servo_period_or_more(platform: Platform) -> None:
+    with pytest.raises(InputError, match="shorter than the servo period"):
+        ServoPlatform(platform, PROFILE, CardGains(12.9, 290.0), 0.0005)
 
 
 def test_cascade_closes_the_loop_on_the_platform_it_is_given(platform: Platform) -> None:

@@ -69,9 +69,28 @@ def test_program_structure_and_protections(combined: object) -> None:
         assert cmd in names
     assert re.search(r"\rKP 12\.9,12\.9,12\.9,12\.9,12\.9,12\.9\r", text)
     assert re.search(r"\rKD 290,290,290,290,290,290\r", text)
-    # The motion bit goes high just before contour mode, low after it.
-    i_sb, i_cm, i_end = text.index("SB 1\r"), text.index("CM ABCDEF"), text.index("DT 0;CD 0,0,0,0,0,0;WC")
-    assert i_sb < i_cm < i_end < text.index("CB 1;CB 2\r", i_end)
+    # The motion bit goes high just before contour mode, low after it. Contour mode ends the
+    # documented way (DT 0, a record of zeros), then the program waits on the motion flags.
+    i_sb, i_cm, i_end = text.index("SB 1\r"), text.index("CM ABCDEF"), text.index("DT 0;CD 0,0,0,0,0,0\rWT ")
+    i_wait = text.index("\r#CEND\rJP #CEND,_BGA|_BGB|_BGC|_BGD|_BGE|_BGF\r", i_end)
+    assert i_sb < i_cm < i_end < i_wait < text.index("CB 1;CB 2\r", i_end) < text.index("\rPA 0,0,0,0,0,0\r", i_wait)
+    # The wait covers the last segment (the contour buffer holds one), counted in servo samples.
+    last = 1 << combined.manifest["contour"]["segment_exponents"][-1]  # type: ignore[attr-defined]
+    assert f"\rWT {last + 2}\r" in text
+    # Log lines: an explicit space before every value (MG prints arguments back to back); time
+    # relative to the log's start; torque in volts to 0.1 mV.
+    assert 'MG "L"," ",TIME-YT0{F8.0}{N}' in text and "YT0=TIME" in text
+    assert 'MG " ",_TTA{F1.4}," ",_TTB{F1.4}," ",_TTC{F1.4}{N}' in text
+    # What CW changed is restored before the program stops; thread 0 stays to catch faults.
+    assert "\rCW 1;CW ,1\r" in text and 'MG "YTGEN DONE"\rCW 2;CW ,0\r#PARKED\rWT 100\rJP #PARKED\r' in text
+    # Handlers never return into the contour and never end thread 0.
+    for label in ("#POSERR", "#LIMSWI", "#CMDERR"):
+        body = text[text.index(label):].split("\r")
+        assert body[1] == "ST ABCDEF" and "ZS" in body[:7] and "JP #FAULT" in body[:7] and "EN" not in body[:7]
+    # Accelerations are multiples of the card's 1024 counts/s^2 resolution, at least 1024.
+    for line in text.split("\r"):
+        if line.startswith(("AC ", "DC ")):
+            assert all(int(v) % 1024 == 0 and int(v) >= 1024 for v in line[3:].split(","))
     # Every axis is checked at neutral before anything moves.
     assert text.count("JP #NOHOME,@ABS[_TP") == 6
 
@@ -214,18 +233,18 @@ def test_refuses_a_program_that_does_not_fit_a_smaller_card(tmp_path: Path) -> N
 def test_refuses_increments_beyond_the_card_range(tmp_path: Path) -> None:
     card = tmp_path / "c.toml"
     card.write_text(default_card_path().read_text().replace("increment_max = { value = 32000,",
-                                                            "increment_max = { value = 300,"))
+                                                            "increment_max = { value = 400,"))
     code, text = run("compile", str(data_path("motions", "tm2.csv")), "-o", str(tmp_path / "o"), "--card", str(card),
                      "--segment-ms", "128")
-    assert code == 3 and "CD increment beyond contour.increment_max = 300" in text and "on leg" in text
+    assert code == 3 and "CD increment beyond contour.increment_max = 400" in text and "on leg" in text
     # Adaptive segments shorten themselves to respect the range instead.
     code, text = run("compile", str(data_path("motions", "tm2.csv")), "-o", str(tmp_path / "o"), "--card", str(card))
     assert code == 0, text
     m = json.loads((tmp_path / "o" / "tm2.manifest.json").read_text())
     rows = {r["resource"]: r for r in m["budget"]["rows"]}
-    assert 0 < rows["largest CD increment (counts)"]["used"] <= 300
+    assert 0 < rows["largest CD increment (counts)"]["used"] <= 400
     targets = np.array(m["contour"]["boundary_counts"])
-    assert np.abs(np.diff(targets, axis=0)).max() <= 300
+    assert np.abs(np.diff(targets, axis=0)).max() <= 400
 
 
 @pytest.mark.parametrize(

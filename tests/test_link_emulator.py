@@ -93,7 +93,7 @@ def test_download_limits_and_listing() -> None:
     _, c = card()
     upload(c, "#A\rX=1\rEN\r")
     assert listing(c) == ["#A", "X=1", "EN"]
-    with pytest.raises(CardLinkError, match="refused the download: TC1 21"):
+    with pytest.raises(CardLinkError, match="refused the download: TC1 60 Download error"):
         upload(c, "#A\r" + "X=1;" * 30 + "\rEN\r")
     with pytest.raises(CardLinkError, match="verification failed at line 2"):
         verify(c, ["#A", "X=2", "EN"])
@@ -132,11 +132,12 @@ def test_position_error_fault_runs_poserr() -> None:
     assert model.outputs & 4
 
 
-def test_time_runs_with_the_profiles_drift() -> None:
+def test_time_counts_servo_samples() -> None:
     model, c = card()
     t0 = model.operand("TIME")
     model.tick(10.0)
-    assert model.operand("TIME") - t0 == pytest.approx(10_000 * (1 + PROFILE["timing.time_drift"]), abs=1)
+    # TIME counts servo samples: 1024 per second at TM 1000 (976.5625 us each).
+    assert model.operand("TIME") - t0 == pytest.approx(10.0 / PROFILE["servo.sample_period"], abs=1)
     assert c.query_number("MG TIME") >= model.operand("TIME") - 20
 
 
@@ -246,7 +247,7 @@ def test_recorder_and_array_upload() -> None:
     a = [float(v) for v in c.query("QU YA[],0,9,1").split(",")]
     b = [float(v) for v in c.query("QU YB[],0,9,1").split(",")]
     assert a == sorted(a) and a[-1] > a[0]
-    np.testing.assert_allclose(np.diff(b), 4 * (1 + PROFILE["timing.time_drift"]), atol=1.01)
+    np.testing.assert_allclose(np.diff(b), 4, atol=1.01)
     with pytest.raises(CardCommandError):
         c.send("RA YA[],YB[],YC[]")
 
@@ -464,7 +465,7 @@ def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -
     model, _, res = run_on_emulator("tm1.csv")
     daq = load_daq(default_daq_path())
     truth = run_truth(model, load_platform(default_platform_path()), daq.imu_position_m)
-    drift, offset = 0.024, 0.137
+    drift, offset = 1e-4, 0.137
     t, volts = daq_samples(truth, daq, seed=2, card_clock_error=drift, offset_s=offset)
     lvm = Path(__import__("tempfile").mkdtemp()) / "daq.lvm"
     lvm.write_text(lvm_text(t, volts, daq.rate_hz))

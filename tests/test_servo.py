@@ -34,7 +34,17 @@ LOADS = LoadRange(10.0, 45.0, 80.0)
 
 @pytest.fixture(scope="module")
 def par(platform: Platform):  # type: ignore[no-untyped-def]
-    return axis_parameters(platform, PROFILE)
+    # The reference's reproduction check follows the thesis, which analyses the loop at the
+    # nominal 1 kHz; the card samples at 1024 Hz (test_true_sample_period_changes_the_derivative).
+    return replace(axis_parameters(platform, PROFILE), sample_period_s=0.001)
+
+
+def test_true_sample_period_changes_the_derivative(platform: Platform) -> None:
+    true = axis_parameters(platform, PROFILE)
+    assert true.sample_period_s == pytest.approx(1 / 1024)
+    # D = scale T KD: KD 290 gives the thesis's Kd 0.29 only at 1 ms; at 976.5625 us it is 2.4 % less.
+    kp, kd = THESIS.continuous(replace(true, gain_scale=1.0))[:2]
+    assert kp == pytest.approx(12.9) and kd == pytest.approx(0.29 * 0.9765625)
 
 
 def test_axis_parameters_match_the_reference(par) -> None:  # type: ignore[no-untyped-def]

@@ -17,6 +17,9 @@ from yterm_gen.errors import ConfigError
 from yterm_gen.resources import data_path
 
 STATUSES = frozenset({"verified-smc2000", "verified-other-galil", "assumed", "measured"})
+#: Statuses that rest on documentation or measurement; anything else is an assumption to settle
+#: by ``ytgen commission``.
+SETTLED = frozenset({"verified-smc2000", "measured"})
 SCHEMA_ID = "ytgen-card/1"
 
 # section -> key -> (type, positive)
@@ -35,8 +38,30 @@ FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "io": {"outputs": (int, True)},
     "serial": {"baud": (int, True), "bits_per_char": (int, True), "rtscts": (bool, False),
                "utilisation_max": (float, True)},
-    "timing": {"command_time": (float, True), "time_drift": (float, False)},
+    "timing": {"command_time": (float, True), "time_ticks_per_sample": (float, True)},
+    "format": {"sign_space": (bool, False), "mg_separator": (str, False), "mg_decimals": (int, False),
+               "position_digits": (int, True), "variable_digits": (int, True), "variable_decimals": (int, False),
+               "tell_separator": (str, False), "ls_number_width": (int, False), "ls_first_line": (int, False),
+               "torque_unit": (str, False)},
+    "ranges": {"speed_max": (float, True), "accel_min": (float, True), "accel_max": (float, True),
+               "accel_resolution": (float, True)},
+    "behaviour": {"contour_starved": (str, False), "contour_full": (str, False), "bg_in_contour": (bool, False),
+                  "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False)},
 }
+
+#: Values a text fact may take (the emulator models each; commissioning tells them apart).
+CHOICES: dict[str, tuple[str, ...]] = {
+    "format.torque_unit": ("volts", "lsb"),
+    "behaviour.contour_starved": ("hold", "error42"),
+    "behaviour.contour_full": ("wait", "refuse"),
+    "behaviour.redimension": ("replace", "refuse"),
+}
+
+#: Facts the program's safety or its logged data depend on: ``ytgen compile`` names the ones a
+#: profile still holds as assumptions.
+SAFETY_FACTS = ("servo.sample_period", "timing.time_ticks_per_sample", "format.torque_unit",
+                "behaviour.contour_starved", "behaviour.bg_in_contour", "behaviour.handlers_need_thread0",
+                "contour.buffer_segments", "ranges.accel_min", "ranges.accel_resolution", "servo.gain_scale")
 
 
 @dataclass(frozen=True)
@@ -89,6 +114,19 @@ class CardProfile:
         """Serial characters per second at the profile's baud rate."""
         return self["serial.baud"] / self["serial.bits_per_char"]
 
+    def assumed(self, keys: tuple[str, ...] = SAFETY_FACTS) -> list[str]:
+        """Those of ``keys`` whose status is neither documented for this card nor measured."""
+        return [k for k in keys if self.entries[k].status not in SETTLED]
+
+    def with_facts(self, facts: dict[str, Any], status: str = "assumed", source: str = "override") -> CardProfile:
+        """A copy with some values replaced (the emulator's "card truth" in tests, commissioning results)."""
+        entries = dict(self.entries)
+        for key, value in facts.items():
+            if key not in entries:
+                raise KeyError(key)
+            entries[key] = Limit(value, status, source)
+        return CardProfile(self.name, self.path, self.sha256, entries)
+
     def with_baud(self, baud: int) -> CardProfile:
         """A copy with another baud rate (status ``measured`` is not claimed: it is the user's)."""
         entries = dict(self.entries)
@@ -140,11 +178,14 @@ def load_card_profile(path: Path) -> CardProfile:
             if status not in STATUSES:
                 raise ConfigError(f"{path}: key '{name}' has status '{status}'; expected one of {', '.join(sorted(STATUSES))}")
             ok = (isinstance(value, bool) if kind is bool else
+                  isinstance(value, str) if kind is str else
                   isinstance(value, list) and all(isinstance(v, str) for v in value) if kind is list else
                   isinstance(value, int) and not isinstance(value, bool) if kind is int else
                   isinstance(value, int | float) and not isinstance(value, bool))
             if not ok:
                 raise ConfigError(f"{path}: key '{name}' must be {kind.__name__}, got {value!r}")
+            if name in CHOICES and value not in CHOICES[name]:
+                raise ConfigError(f"{path}: key '{name}' must be one of {', '.join(CHOICES[name])}, got {value!r}")
             if positive and value <= 0:
                 raise ConfigError(f"{path}: key '{name}' must be > 0, got {value!r}")
             entries[name] = Limit(float(value) if kind is float else value, status, str(item.get("source", "")))

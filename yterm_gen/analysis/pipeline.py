@@ -44,7 +44,7 @@ CHANNELS = ("oto_x", "oto_y", "oto_z", "scc_x", "scc_y", "scc_z")
 DAQ_NAMES = ("daq.lvm", "daq.csv", "daq.tdms")
 REQUIRED = ("name", "program.sha256", "platform.sha256", "platform.file", "platform.card_axes", "card_profile.sample_period_s",
             "logging.columns", "contour.segment_start_samples", "contour.end_sample", "contour.boundary_counts",
-            "sync.toggles", "sync.latency_samples", "sync.time_drift_nominal")
+            "sync.toggles", "sync.latency_samples", "card_profile.time_ticks_per_sample")
 
 
 @dataclass
@@ -59,9 +59,9 @@ class RunInputs:
 
 
 def ticks_per_sample(manifest: dict[str, Any]) -> float:
-    """Nominal TIME ticks (milliseconds, off by the card's drift) per servo sample."""
-    return 1000.0 * float(manifest["card_profile"]["sample_period_s"]) * (
-        1.0 + float(manifest["sync"]["time_drift_nominal"]))
+    """TIME ticks per servo sample, as the card profile the program was compiled for states (1 on
+    this generation: TIME counts servo samples)."""
+    return float(manifest["card_profile"]["time_ticks_per_sample"])
 
 
 def _json(path: Path) -> dict[str, Any]:

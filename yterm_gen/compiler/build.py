@@ -29,7 +29,17 @@ from yterm_gen.compiler.assemble import (
 )
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
-from yterm_gen.compiler.plan import FIELDS, FitError, LogPlan, LogRequest, SyncPlan, plan_logging, plan_sync
+from yterm_gen.compiler.plan import (
+    FIELDS,
+    TIME_FORMAT,
+    FitError,
+    LogPlan,
+    LogRequest,
+    SyncPlan,
+    field_format,
+    plan_logging,
+    plan_sync,
+)
 from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_fixed
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import InputError, LimitError
@@ -245,7 +255,9 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     q = platform.encoder.to_counts(lengths_ms)
     if opts.segment_ms is not None:
         exp = round(math.log2(opts.segment_ms * 1e-3 / sp))
-        if not (dt_min <= exp <= profile["contour.dt_max"]) or abs((1 << exp) * sp - opts.segment_ms * 1e-3) > 1e-9:
+        # Segments are 2^n servo samples; the nominal milliseconds name the nearest (16 ms is 2^4
+        # samples of 976.5625 us = 15.625 ms on this card).
+        if not (dt_min <= exp <= profile["contour.dt_max"]) or abs((1 << exp) * sp / (opts.segment_ms * 1e-3) - 1) > 0.05:
             raise InputError(f"--segment-ms {opts.segment_ms:g}: segments are 2^n samples of {sp * 1000:g} ms with "
                              f"n in {dt_min}..{profile['contour.dt_max']} (feeder and {profile.describe('contour.dt_max')})")
         seg = segment_fixed(q, exp)
@@ -258,7 +270,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 
     neutral = np.rint(platform.encoder.to_counts(leg_lengths(g.home_pose, g))).astype(np.int64)[0]
     first = seg.targets[0]
-    lead = _lead_move(first - neutral, platform, opts)
+    lead = _lead_move(first - neutral, platform, opts, profile)
     contour_s = float(seg.boundaries[-1] * sp)
     log = plan_logging(opts.log, list(platform.card_axes), contour_s + 2.0 * lead["time_s"] + 2.0, profile)
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
@@ -444,16 +456,23 @@ def _check_contour(path: Path, seg: Segmentation, platform: Platform, profile: C
             "segment speed beyond the motor's maximum", "m/s", times[:-1], "slow the motion down")
 
 
-def _lead_move(delta: NDArray[np.int64], platform: Platform, opts: CompileOptions) -> dict[str, Any]:
-    """Per-axis SP/AC for a coordinated move that brings every leg in at the same time."""
+def _lead_move(delta: NDArray[np.int64], platform: Platform, opts: CompileOptions,
+               profile: CardProfile) -> dict[str, Any]:
+    """Per-axis SP/AC for a coordinated move that brings every leg in at the same time.
+
+    AC and DC are multiples of the card's resolution within its range (``[ranges]``), so the
+    card executes exactly the value written, never a rounded one.
+    """
     enc = platform.encoder
     v = opts.lead_speed_fraction * platform.actuator.speed_max_m_s * enc.counts_per_m
     a = opts.lead_accel_m_s2 * enc.counts_per_m
     d = np.abs(delta).astype(np.float64)
     dmax = float(d.max())
     scale = d / dmax if dmax > 0 else np.ones(6)
-    speeds = np.maximum(np.rint(v * scale), 100).astype(np.int64)
-    accels = np.maximum(np.rint(a * scale), 1000).astype(np.int64)
+    speeds = np.clip(np.rint(v * scale), 100, profile["ranges.speed_max"]).astype(np.int64)
+    res, a_min = profile["ranges.accel_resolution"], profile["ranges.accel_min"]
+    a_min = math.ceil(a_min / res) * res
+    accels = np.clip(np.floor(a * scale / res) * res, a_min, profile["ranges.accel_max"]).astype(np.int64)
     t = dmax / v + v / a if dmax > 0 else 0.0
     return {"speed": speeds.tolist(), "accel": accels.tolist(), "distance": d.astype(np.int64).tolist(),
             "time_s": t, "speed_m_s": opts.lead_speed_fraction * platform.actuator.speed_max_m_s,
@@ -498,7 +517,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         if i in toggles:
             contour.append(("SB " if toggles[i] else "CB ") + str(sync.bit_sync))
     contour_lines = pack(contour, profile["program.line_chars"])
-    back = _lead_move(seg.targets[-1] - neutral, platform, opts)
+    back = _lead_move(seg.targets[-1] - neutral, platform, opts, profile)
     if contour_lines:
         contour_lines[0] = Line(contour_lines[0].code, f"{seg.count} segments ({'fixed' if opts.segment_ms else 'adaptive'}), "
                                 f"{contour_s:.3f} s; the sync bit toggles at {len(sync.toggles)} boundaries")
@@ -509,24 +528,26 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     log_body: list[Line] = []
     wait_ms = max(1, round(log.period_s * 1000.0))
     if log.strategy == "stream":
-        stmts = ['MG "L",TIME{F8.0}{N}']
+        # MG prints its arguments back to back: an explicit " " goes before every value, so that a
+        # negative number never runs into the one before it. {N} continues the line.
+        stmts = [f'MG "L"," ",TIME-YT0{_fmt(TIME_FORMAT)}{{N}}']
         sigs = [(f, a) for f in log.fields for a in platform.card_axes]
         for k in range(0, len(sigs), 3):
             chunk = sigs[k : k + 3]
             last = k + 3 >= len(sigs)
-            # Each MG continues the line ({N} suppresses CR LF); a leading " " keeps fields apart.
-            stmts.append('MG " ",' + ",".join(f"_{FIELDS[f][0]}{a}{{F{FIELDS[f][2]}.0}}" for f, a in chunk)
+            stmts.append("MG " + ",".join(f'" ",_{FIELDS[f][0]}{a}{_fmt(field_format(f, profile))}' for f, a in chunk)
                          + ("" if last else "{N}"))
         log_body = [Line(s) for s in stmts]
-        log_start = [Line("YRUN=1;XQ #LOG,1", "start the logging thread")]
+        log_start = [Line("YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread; its time column counts "
+                          "servo samples from here")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
     elif log.strategy == "arrays":
         dims = [f"DM {nm}[{log.samples}]" for nm in log.arrays]
         log_setup = pack(dims, profile["program.line_chars"])
-        sources = ["TIME"] + [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in platform.card_axes]
+        sources = ["TIME-YT0"] + [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in platform.card_axes]
         log_body = pack([f"{nm}[YN]={src}" for nm, src in zip(log.arrays, sources, strict=True)],
                         profile["program.line_chars"])
-        log_start = [Line("YN=0;YRUN=1;XQ #LOG,1", "start the logging thread")]
+        log_start = [Line("YN=0;YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
     elif log.strategy == "record":
         # Dimension right before RA: every array exists before recording starts (and the check
@@ -546,6 +567,8 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         "first_point": per(first.tolist()), "neutral": per(neutral.tolist()),
         "bit_run": str(sync.bit_run), "bit_sync": str(sync.bit_sync),
         "contour": contour_lines, "zeros": per([0] * 6),
+        "exit_wait": str(_exit_wait_samples(seg, profile)),
+        "moving": "|".join(f"_BG{a}" for a in axes_used),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
         "kp": per([gains.kp] * 6), "kd": per([gains.kd] * 6), "ki": per([gains.ki] * 6),
@@ -553,6 +576,21 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         "tl": per([tl] * 6), "er": per([gains.error_limit_counts] * 6), "oe": per([1] * 6),
         "fl": per(fl.tolist()), "bl": per(bl.tolist()), "version": "0", "data_check": [],
     }
+
+
+def _exit_wait_samples(seg: Segmentation, profile: CardProfile) -> int:
+    """Servo samples after the exit record until the contour has surely ended.
+
+    After the last ``CD ...;WC`` returns, up to ``contour.buffer_segments`` segments may still be
+    queued or playing; the wait covers the longest such tail, plus two samples.
+    """
+    depth = int(profile["contour.buffer_segments"])
+    return int(sum(1 << int(e) for e in seg.exponents[-depth:])) + 2
+
+
+def _fmt(fmt: tuple[int, int]) -> str:
+    """``{Fn.m}``."""
+    return f"{{F{fmt[0]}.{fmt[1]}}}"
 
 
 def _assemble(templates: dict[str, str], values: dict[str, Any], log: LogPlan, opts: CompileOptions) -> list[Line]:
@@ -629,7 +667,7 @@ def _budget_text(budget: dict[str, Any], name: str) -> str:
     tol = budget["tolerance_counts"]
     out += ["",
             f"segments: {budget['segments']} ({budget['segmentation']}), DT {budget['dt_range'][0]}..{budget['dt_range'][1]} "
-            f"of {budget['dt_allowed'][0]}..{budget['dt_allowed'][1]}, worst deviation from the 1 ms trajectory "
+            f"of {budget['dt_allowed'][0]}..{budget['dt_allowed'][1]}, worst deviation from the servo-sample trajectory "
             f"{budget['worst_deviation_counts']:.1f} counts" + (f" (tolerance {tol:g})" if tol is not None else ""),
             (f"feeder: {fd['commands_per_segment_max']} commands per segment at {fd['command_time_s'] * 1000:.2f} ms "
             f"({fd['status']}) shared by {fd['threads_sharing']} threads = {fd['time_per_segment_s'] * 1000:.2f} ms; "
@@ -658,7 +696,9 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
                      "direction": platform.encoder.direction.tolist(),
                      "offset_counts": platform.encoder.offset_counts.tolist()},
         "card_profile": {"name": profile.name, "file": profile.path.name, "sha256": profile.sha256,
-                         "sample_period_s": sp, "baud": profile["serial.baud"]},
+                         "sample_period_s": sp, "time_ticks_per_sample": profile["timing.time_ticks_per_sample"],
+                         "torque_unit": profile["format.torque_unit"], "baud": profile["serial.baud"],
+                         "assumed_facts": profile.assumed()},
         "gains": {"file": gains.path.name, "sha256": gains.sha256, "kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
                   "error_limit_counts": gains.error_limit_counts, "torque_limit_v": tl, "torque_limit_note": tl_note},
         "contour": {
@@ -677,8 +717,7 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
                     "bytes_per_s": log.bytes_per_s, "reason": log.reason, "rejected": log.rejected},
         "sync": {"bit_run": sync.bit_run, "bit_sync": sync.bit_sync, "period_s": sync.period_s,
                  "latency_samples": 1,
-                 "toggles": [{"segment": i, "sample": s, "state": st} for i, s, st in sync.toggles],
-                 "time_drift_nominal": profile["timing.time_drift"]},
+                 "toggles": [{"segment": i, "sample": s, "state": st} for i, s, st in sync.toggles]},
         "cueing": traj.cueing,
         "budget": budget,
     }

@@ -28,7 +28,10 @@ from numpy.typing import NDArray
 from yterm_gen.card import CardProfile
 from yterm_gen.errors import YtgenError
 
-FIELDS = {"pos": ("TP", "P", 7), "err": ("TE", "E", 6), "torque": ("TT", "Q", 6)}
+#: Logged fields: the operand (``_TPA``) and the letter naming its arrays.
+FIELDS = {"pos": ("TP", "P"), "err": ("TE", "E"), "torque": ("TT", "Q")}
+#: The log's time column: ``TIME`` less its value at the log's start, 8 digits (27 h at 1024/s).
+TIME_FORMAT = (8, 0)
 STRATEGIES = ("auto", "stream", "arrays", "record", "none")
 
 
@@ -91,13 +94,29 @@ class LogPlan:
     rejected: list[str] = field(default_factory=list)
 
 
-def stream_line_chars(fields: tuple[str, ...], n_axes: int) -> int:
-    """Characters of one streamed log line: ``L``, TIME and the fields, with separators and CR LF.
+def field_format(name: str, profile: CardProfile) -> tuple[int, int]:
+    """``{Fn.m}`` of a logged field: counts as integers, torque in the unit the card reports it.
 
-    Each value takes its width, a sign and a space; each continuation MG adds one more space.
+    Volts (+-9.998) keep 0.1 mV with ``{F1.4}``; DAC units (+-32767) are integers.
     """
-    n_values = len(fields) * n_axes
-    return 2 + 9 + sum((FIELDS[f][2] + 2) * n_axes for f in fields) + math.ceil(n_values / 3) + 2
+    if name == "torque":
+        return (1, 4) if profile["format.torque_unit"] == "volts" else (5, 0)
+    return {"pos": (7, 0), "err": (6, 0)}[name]
+
+
+def value_chars(fmt: tuple[int, int]) -> int:
+    """Characters of one formatted value: the sign position, digits, and the point with decimals."""
+    return 1 + fmt[0] + (fmt[1] + 1 if fmt[1] else 0)
+
+
+def stream_line_chars(fields: tuple[str, ...], n_axes: int, profile: CardProfile) -> int:
+    """Characters of one streamed log line: ``L``, TIME and the fields, each behind a space, and CR LF.
+
+    ``MG`` prints its arguments back to back, so the program puts an explicit space before every
+    value; the sign position is counted for every value (a space or ``-``).
+    """
+    per_value = sum((1 + value_chars(field_format(f, profile))) * n_axes for f in fields)
+    return 1 + 1 + value_chars(TIME_FORMAT) + per_value + 2
 
 
 def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: CardProfile) -> LogPlan:
@@ -127,7 +146,7 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
     order = ["stream", "arrays", "record"] if req.strategy == "auto" else [req.strategy]
 
     # stream
-    chars = stream_line_chars(req.fields, len(axes))
+    chars = stream_line_chars(req.fields, len(axes), profile)
     budget = profile.chars_per_second * profile["serial.utilisation_max"]
     rate = chars / req.period_s
     shortest_stream = chars / budget
@@ -148,7 +167,8 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
                      else f"; at most {profile['arrays.count'] - 1} signals"))
     # record
     exp = max(profile["arrays.record_exponent_min"],
-              min(profile["arrays.record_exponent_max"], math.floor(math.log2(req.period_s * 1000.0))))
+              min(profile["arrays.record_exponent_max"],
+                  math.floor(math.log2(req.period_s / profile["servo.sample_period"]))))
     rec_period = (1 << exp) * profile["servo.sample_period"]
     rec_samples = math.ceil(duration_s / rec_period) + 2
     record_ok = (n_sig <= profile["arrays.record_arrays"] and n_sig <= profile["arrays.count"]

@@ -49,6 +49,7 @@ COMMANDS: dict[str, str] = {
     "MC": "axes",      # wait for in-position
     "MG": "message",   # message
     "MO": "axes",      # motor off
+    "NO": "text",      # no operation (a comment; the compiler strips comments, the card accepts it)
     "OB": "list",      # output bit from an expression
     "OE": "values",    # off on error
     "OP": "list",      # output port
@@ -76,6 +77,7 @@ COMMANDS: dict[str, str] = {
     "WC": "none",      # wait for contour segment
     "WT": "list",      # wait, ms
     "XQ": "label",     # execute program at label in a thread
+    "ZS": "list",      # zero the subroutine stack (an automatic subroutine that must not return)
 }
 
 #: Commands that end a block for flow analysis.
@@ -86,9 +88,9 @@ AXIS_ASSIGNABLE = frozenset(k for k, v in COMMANDS.items() if v == "values")
 
 #: Operands (read-only) that take an axis letter: ``_TPA``.
 AXIS_OPERANDS = frozenset({"TP", "TE", "TT", "SH", "DE", "RL", "TS", "SC", "NO", "TV", "KP", "KD", "KI",
-                           "TL", "ER", "SP", "AC", "DC", "BG", "FL", "BL"})
+                           "TL", "ER", "SP", "AC", "DC", "BG", "FL", "BL", "MO", "OE"})
 #: Operands without axis letter: ``_TC``, ``_RD``, ``_HX0``.
-PLAIN_OPERANDS = frozenset({"TC", "RD", "TI", "OP", "HX", "DA", "DM", "DL", "UL", "ED", "CM"})
+PLAIN_OPERANDS = frozenset({"TC", "RD", "RC", "TI", "OP", "HX", "DA", "DM", "DL", "UL", "ED"})
 
 #: Functions ``@NAME[x]``.
 FUNCTIONS = frozenset({"ABS", "SIN", "COS", "SQR", "INT", "FRAC", "RND", "IN", "OUT", "AN", "COM"})

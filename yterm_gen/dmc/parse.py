@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from yterm_gen.dmc.commands import AXIS_ASSIGNABLE, OPERATOR_CLASS
+from yterm_gen.dmc.commands import AXIS_ASSIGNABLE, COMMANDS, OPERATOR_CLASS
 
 
 class ParseError(ValueError):
@@ -275,6 +275,22 @@ def parse_statement(text: str, line: int) -> Statement:
     # Anything else is a command named by its first two letters, known or not; the linter and
     # the emulator report unknown ones.
     return Statement(line, s, "command", s[:2], s[2:].strip())
+
+
+def command_known(s: Statement) -> bool:
+    """Whether a command statement is one of the card's commands, written as the card reads it.
+
+    The mnemonic is two letters. A letter right after it is an axis letter for the commands that
+    take axes (``BGA``, ``KPA=12``), and otherwise makes a word the card does not know
+    (``ENDIF``, ``ELSE``, ``IF``): the interpreters of this generation have no such keywords.
+    """
+    shape = COMMANDS.get(s.name)
+    if shape is None:
+        return False
+    after = s.text[2:3]
+    if after.isalpha():
+        return shape == "axes" or (shape == "values" and bool(s.axis))
+    return True
 
 
 @dataclass

@@ -6,7 +6,7 @@ and platform. Each read advances the card's clock by the time the bytes would ta
 timing relations as a real serial line.
 
 Options (query string): ``card=PATH`` (another card profile), ``servo=0`` (no servo model),
-``load=0`` (no platform loads),
+``load=0`` (no platform loads), ``state=homed|power-up`` (see :func:`build_model`),
 ``mass=KG``, ``load_ms=N``, ``id=NAME`` (a model placed in :data:`shared_models`), and fault
 injection for tests, deterministic with ``seed=N``:
 
@@ -25,13 +25,24 @@ import time
 import urllib.parse
 from typing import Any
 
+import numpy as np
 import serial
 
 from yterm_gen.emulator.model import CardModel
 
 
 def build_model(options: dict[str, str]) -> CardModel:
-    """The bundled card and platform as an emulated card."""
+    """The bundled card and platform as an emulated card.
+
+    Options: ``card`` (profile path), ``servo`` (``0``: axes follow their command exactly),
+    ``load`` (``0``: no platform loads), ``mass`` [kg], ``load_ms``, and ``state``:
+
+    * ``homed`` (default): as a homing procedure leaves the card: every leg at neutral, its
+      register defined there, its motor on and holding;
+    * ``power-up``: as the card comes up: registers at 0 wherever the legs are, variables and
+      program cleared, motors off; the legs, back-driven by the platform's weight, rest on their
+      lower stops.
+    """
     from pathlib import Path
 
     from yterm_gen.card import default_card_path, load_card_profile
@@ -45,10 +56,20 @@ def build_model(options: dict[str, str]) -> CardModel:
     servo = options.get("servo", "1") != "0"
     mass = float(options.get("mass", 45.0))
     period = int(options.get("load_ms", 50))
+    state = options.get("state", "homed")
+    if state not in ("homed", "power-up"):
+        raise serial.SerialException(f"state={state}: expected homed or power-up")
     load = (PlatformLoad(plat, period_samples=period, dt_s=profile["servo.sample_period"], equivalent_mass_kg=mass)
             if servo and options.get("load", "1") != "0" else None)
-    return CardModel(profile, axis_parameters(plat, profile) if servo else None, load_mass_kg=mass,
-                     load_model=load, leg_axes=plat.card_axes)
+    g = plat.geometry
+    ends = plat.encoder.to_counts(np.array([[g.leg_min_m] * 6, [g.leg_max_m] * 6]))
+    stops = [(float(min(lo, hi)), float(max(lo, hi))) for lo, hi in zip(ends[0], ends[1], strict=True)]
+    start = [float(v) for v in ends[0]] if state == "power-up" else [0.0] * 6
+    model = CardModel(profile, axis_parameters(plat, profile) if servo else None, load_mass_kg=mass,
+                      load_model=load, leg_axes=plat.card_axes, start_counts=start, stops_counts=stops)
+    if state == "homed":
+        model.servo_here(plat.card_axes)
+    return model
 
 
 class Serial(serial.SerialBase):

@@ -317,14 +317,26 @@ class AxisSimulator:
             u_applied = self._queue.pop(0)
         else:
             u_applied = u
-        tau = u_applied * self.p.torque_per_lsb - load_torque_n_m
+        self._advance(u_applied * self.p.torque_per_lsb - load_torque_n_m)
+        return e, u
+
+    def coast(self, load_torque_n_m: float = 0.0) -> None:
+        """Advance one sample with the motor off: only the load turns the screw (it back-drives).
+
+        The filter's memory is cleared, as the card does when the servo is switched on again.
+        """
+        self._e_prev = 0.0
+        self._integral = 0.0
+        self._queue = [0.0] * len(self._queue)
+        self._advance(-load_torque_n_m)
+
+    def _advance(self, tau: float) -> None:
         # Exact solution of J w' = tau - c w over one sample with constant tau.
         T = self.p.sample_period_s
         w_inf = tau / self.p.friction
         w0 = self.speed
         self.speed = w_inf + (w0 - w_inf) * self._q
         self.angle += w_inf * T + (w0 - w_inf) * (1.0 - self._q) / self._a
-        return e, u
 
 
 def with_torque_limit(params: AxisParameters, volts: float) -> AxisParameters:

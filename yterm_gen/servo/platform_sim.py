@@ -54,9 +54,9 @@ class ServoPlatform:
                  passenger: str = "max", equivalent_mass_kg: float = 45.0, load_period_samples: int = 10) -> None:
         self.platform = platform
         self.T = float(profile["servo.sample_period"])
-        self.sub = round(step_s / self.T)
-        if self.sub < 1 or abs(self.sub * self.T - step_s) > 1e-9:
-            raise InputError(f"the cueing period {step_s * 1e3:g} ms is not a whole number of servo periods "
+        self.step_s = float(step_s)
+        if not step_s >= self.T:
+            raise InputError(f"the cueing period {step_s * 1e3:g} ms is shorter than the servo period "
                              f"({self.T * 1e3:g} ms)")
         self.gains = gains
         self.params = axis_parameters(platform, profile)
@@ -75,6 +75,7 @@ class ServoPlatform:
         self._cmd = self._home_counts.copy()
         self._torque = np.zeros(6)
         self._n = 0
+        self._k = 0
         self._t = geom.home_pose[None, :3].copy()
         self._R = rpy_to_matrix(geom.home_pose[None, 3:])
         self.peak_error_counts = 0.0
@@ -95,8 +96,12 @@ class ServoPlatform:
         geom = self.platform.geometry
         target = self.platform.encoder.to_counts(leg_lengths(np.asarray(pose, dtype=np.float64)[None], geom))[0]
         start = self._cmd
-        for i in range(1, self.sub + 1):
-            c = start + (target - start) * (i / self.sub)
+        # The servo samples that fall in this cueing period (10 ms is 10.24 samples of 976.5625 us):
+        # each commands the pose interpolated at its own time.
+        t0 = self._k * self.step_s
+        self._k += 1
+        while (self._n + 1) * self.T <= self._k * self.step_s + 1e-12:
+            c = start + (target - start) * (((self._n + 1) * self.T - t0) / self.step_s)
             if self._n % self.load_period == 0:
                 self._torque = self.load.update(c)
             self._n += 1
