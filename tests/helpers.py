@@ -79,14 +79,18 @@ class Transcript:
             raise AssertionError(f"transcript not consumed: {self.pairs}")
 
 
-def run_on_emulator(motion: str = "tm1.csv", log=None):  # type: ignore[no-untyped-def]
-    """Compile a bundled motion, upload it to an emulated card with the servo model, and run it.
+def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None):  # type: ignore[no-untyped-def]
+    """Compile a motion, upload it to an emulated card with the servo model, and run it.
 
-    The card records its ground truth at every sample from half a second before the start (the
-    lab's DAQ records before the program starts). ``log`` is a LogRequest (the compiler's default
-    otherwise). Returns (model, client, compile result) after "YTGEN DONE".
+    ``motion`` is a bundled motion's name or a path. The card records its ground truth at every
+    sample from half a second before the start (the lab's DAQ records before the program starts).
+    ``log`` is a LogRequest (the compiler's default otherwise); ``facts`` gives the emulated card
+    profile facts other than the bundled profile's (the compiler still reads the bundled one).
+    Returns (model, client, compile result) after "YTGEN DONE".
     """
-    from yterm_gen.card import default_card_path
+    from pathlib import Path
+
+    from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.compiler.build import CompileOptions, compile_file
     from yterm_gen.compiler.gains import default_gains_path
     from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
@@ -94,13 +98,17 @@ def run_on_emulator(motion: str = "tm1.csv", log=None):  # type: ignore[no-untyp
     from yterm_gen.link.upload import upload
     from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
-    opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(), resource_dir("templates"))
+    if opts is None:
+        opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(),
+                              resource_dir("templates"))
     if log is not None:
         from dataclasses import replace
 
         opts = replace(opts, log=log)
-    res = compile_file(data_path("motions", motion), opts)
-    model = build_model({"servo": "1"})
+    path = Path(motion) if Path(motion).is_absolute() else data_path("motions", motion)
+    res = compile_file(path, opts)
+    profile = load_card_profile(default_card_path()).with_facts(facts) if facts else None
+    model = build_model({"servo": "1"}, profile)
     key = f"run{id(model)}"
     shared_models[key] = model
     c = CardClient(open_port(f"ytsim://?id={key}", 19200), timeout=1.0)
@@ -108,9 +116,14 @@ def run_on_emulator(motion: str = "tm1.csv", log=None):  # type: ignore[no-untyp
     model.truth_every = 1
     model.tick(0.5)
     c.send("XQ #RUN")
+    deadline = model.sample + round(600.0 / model.dt)
     while b"YTGEN DONE" not in c.unsolicited:
         model.tick(0.05)
         c.poll(0.0)
+        if model.sample > deadline or any(m in c.unsolicited for m in (b"YTGEN POSERR", b"YTGEN CMDERR",
+                                                                        b"YTGEN LIMIT")):
+            raise AssertionError(f"the emulated run did not end in YTGEN DONE: {model.errors} "
+                                 f"{c.unsolicited[-200:]!r}")
     return model, c, res
 
 

@@ -11,8 +11,8 @@ import re
 from dataclasses import dataclass
 
 from yterm_gen.card import CardProfile
-from yterm_gen.dmc.commands import COMMANDS
-from yterm_gen.dmc.parse import Expr, ParseError, Statement, parse_expression, parse_program
+from yterm_gen.dmc.commands import AXIS_OPERANDS, COMMANDS, FUNCTIONS, PLAIN_OPERANDS
+from yterm_gen.dmc.parse import Expr, ParseError, Statement, command_known, parse_expression, parse_program
 
 _LABEL_OK = re.compile(r"^#[A-Z][A-Z0-9]*$")
 _FORMAT = re.compile(r"\{(?:[FS$]\d+(?:\.\d+)?|N|\^\d+)\}")
@@ -70,7 +70,35 @@ class _Lint:
         for arr in e.arrays():
             if arr not in self.dimensioned:
                 self.add(line, "error", "array-undimensioned", f"array {arr} used before DM dimensions it")
+        self.walk(e, line)
         return e
+
+    def walk(self, e: Expr, line: int) -> None:
+        """Functions, operands and literal array indices the card does not have."""
+        if e.kind == "func" and str(e.value) not in FUNCTIONS:
+            self.add(line, "error", "function", f"@{e.value} is not a function of this card "
+                     f"(known: {', '.join('@' + f for f in sorted(FUNCTIONS))})")
+        if e.kind == "operand" and e.value != "TIME":
+            name = str(e.value)
+            code, rest = name[1:3], name[3:]
+            ok = ((code in PLAIN_OPERANDS and (not rest or (code == "HX" and rest.isdigit())))
+                  or (code in AXIS_OPERANDS and len(rest) == 1 and rest in self.p["servo.axes"]))
+            if not ok:
+                self.add(line, "error", "operand", f"{name} is not an operand of this card")
+        if e.kind == "elem" and e.args:
+            ix = e.args[0]
+            if ix.kind == "num":
+                self.index(str(e.value), float(ix.value), line)  # type: ignore[arg-type]
+            elif ix.kind == "neg" and ix.args[0].kind == "num":
+                self.index(str(e.value), -float(ix.args[0].value), line)  # type: ignore[arg-type]
+        for a in e.args:
+            self.walk(a, line)
+
+    def index(self, array: str, idx: float, line: int) -> None:
+        size = self.dimensioned.get(array)
+        if size and not 0 <= idx < size:
+            self.add(line, "error", "array-index", f"{array}[{idx:g}] is outside {array}[0..{size - 1}] "
+                     f"(DM {array}[{size}])")
 
     def name(self, name: str, line: int, what: str) -> None:
         limit = self.p["program.name_chars"]
@@ -119,11 +147,14 @@ def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ())
         if bad:
             L.add(n, "error", "character", f"character {bad[0]!r} is not printable ASCII")
         outside = re.sub(r'"[^"]*"', "", line)
-        if any(c.islower() for c in outside):
+        if any(c.islower() for c in outside) and not line.lstrip().startswith("NO"):
             L.add(n, "error", "lower-case", "lower case outside a string; the card answers '?' to lower-case commands")
         stripped = line.lstrip()
-        if stripped.startswith(("REM", "NO ", "'")) or "'" in outside:
-            L.add(n, "error", "comment", "comments are not allowed in a downloaded program (REM, NO, ')")
+        if stripped.startswith(("REM", "'")) or "'" in outside:
+            L.add(n, "error", "comment", "REM and ' comments are not allowed in a downloaded program (the card "
+                  "stores and runs every line; NO is the card's own no-operation)")
+        elif stripped.startswith("NO"):
+            L.add(n, "warning", "no-comment", "NO comment: the card keeps it as a program line (program memory)")
     for n, msg in prog.errors:
         L.add(n, "error", "syntax", msg)
 
@@ -149,7 +180,9 @@ def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ())
             if s.index:
                 if s.name not in L.dimensioned:
                     L.add(s.line, "error", "array-undimensioned", f"array {s.name} assigned before DM dimensions it")
-                L.expr(s.index, s.line, f"index of {s.name}")
+                ix = L.expr(s.index, s.line, f"index of {s.name}")
+                if ix is not None and ix.kind == "num":
+                    L.index(s.name, float(ix.value), s.line)  # type: ignore[arg-type]
             else:
                 L.variables.add(s.name)
             L.expr(s.args, s.line, f"value assigned to {s.name}")
@@ -173,8 +206,18 @@ def _int_literal(text: str) -> int | None:
 def _command(L: _Lint, s: Statement, labels: dict[str, int]) -> None:
     p = L.p
     shape = COMMANDS.get(s.name)
-    if shape is None:
-        L.add(s.line, "error", "unknown-command", f"'{s.text}': {s.name} is not a command ytgen knows for this card")
+    if shape is None or not command_known(s):
+        word = re.match(r"[A-Z]+", s.text)
+        if word and word.group(0) in ("IF", "ENDIF", "ELSE", "WHILE", "ENDWHILE", "DO", "LOOP"):
+            L.add(s.line, "error", "unknown-command", f"'{s.text}': {word.group(0)} is not a command of this "
+                  "generation (IF/ENDIF, ELSE and loops came with later firmware); use JP with a condition")
+        else:
+            L.add(s.line, "error", "unknown-command", f"'{s.text}': {word.group(0) if word else s.name} is not a "
+                  "command ytgen knows for this card")
+        return
+    if s.name == "DL":
+        L.add(s.line, "error", "dl-in-program", "DL inside a program: the card would take what follows as a new "
+              "download")
         return
     args = s.split_args()
     axes = p["servo.axes"]
@@ -197,9 +240,19 @@ def _command(L: _Lint, s: Statement, labels: dict[str, int]) -> None:
         elif len(args) > 1:
             L.expr(args[1], s.line, f"condition of {s.name}")
     elif shape == "message":
+        previous_value = False
         for a in args:
-            if not a.startswith('"'):
-                L.expr(_FORMAT.sub("", a).strip(), s.line, "MG argument")
+            if a.startswith('"'):
+                previous_value = False
+                continue
+            body = _FORMAT.sub("", a).strip()
+            if not body:
+                continue
+            L.expr(body, s.line, "MG argument")
+            if previous_value:
+                L.add(s.line, "error", "mg-glue", f"MG '{body}' follows another value with nothing between: the card "
+                      'prints arguments back to back, so a negative value runs into the one before; put " " between')
+            previous_value = True
     elif shape == "arrays":
         _arrays(L, s, args)
     elif shape in ("values", "list"):

@@ -28,10 +28,11 @@ from typing import Any
 import numpy as np
 import serial
 
+from yterm_gen.card import CardProfile
 from yterm_gen.emulator.model import CardModel
 
 
-def build_model(options: dict[str, str]) -> CardModel:
+def build_model(options: dict[str, str], profile: CardProfile | None = None) -> CardModel:
     """The bundled card and platform as an emulated card.
 
     Options: ``card`` (profile path), ``servo`` (``0``: axes follow their command exactly),
@@ -42,6 +43,9 @@ def build_model(options: dict[str, str]) -> CardModel:
     * ``power-up``: as the card comes up: registers at 0 wherever the legs are, variables and
       program cleared, motors off; the legs, back-driven by the platform's weight, rest on their
       lower stops.
+
+    ``profile`` (a :class:`CardProfile`) overrides ``card``: the card this emulator is, for tests
+    that give it facts other than the bundled profile's.
     """
     from pathlib import Path
 
@@ -51,7 +55,8 @@ def build_model(options: dict[str, str]) -> CardModel:
     from yterm_gen.resources import default_platform_path
     from yterm_gen.servo.model import axis_parameters
 
-    profile = load_card_profile(Path(options["card"]) if "card" in options else default_card_path())
+    if profile is None:
+        profile = load_card_profile(Path(options["card"]) if "card" in options else default_card_path())
     plat = load_platform(default_platform_path())
     servo = options.get("servo", "1") != "0"
     mass = float(options.get("mass", 45.0))
