@@ -35,7 +35,7 @@ def _log(tmp_path, c, manifest):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("sign_space", [True, False])
 def test_log_of_a_run_with_every_leg_negative_parses_completely(sinking, tmp_path, sign_space: bool) -> None:  # type: ignore[no-untyped-def]
-    model, c, res = run_on_emulator(str(sinking), facts={"format.sign_space": sign_space})
+    _model, c, res = run_on_emulator(str(sinking), facts={"format.sign_space": sign_space})
     log = _log(tmp_path, c, res.manifest)
     text = bytes(c.unsolicited).decode("ascii")
     lines = [ln for ln in text.splitlines() if ln.startswith("L")]
@@ -52,7 +52,7 @@ def test_log_of_a_run_with_every_leg_negative_parses_completely(sinking, tmp_pat
 @pytest.mark.parametrize("facts", [{"behaviour.bg_in_contour": False}, {"behaviour.bg_in_contour": True},
                                    {"behaviour.redimension": "refuse"}])
 def test_contour_exit_and_return_whatever_the_motion_flags_say(sinking, facts) -> None:  # type: ignore[no-untyped-def]
-    model, c, res = run_on_emulator(str(sinking), facts=facts)
+    model, _c, res = run_on_emulator(str(sinking), facts=facts)
     model.tick(0.3)  # the logger ends at its next turn
     # Back at neutral, servo on, no error; thread 0 stays parked, the logger has ended.
     assert not model.errors and sorted(model.threads) == [0]
@@ -63,7 +63,7 @@ def test_contour_exit_and_return_whatever_the_motion_flags_say(sinking, facts) -
 
 
 def test_contour_plays_at_the_true_sample_period_within_the_limits() -> None:
-    model, c, res = run_on_emulator("combined.csv")
+    model, _c, res = run_on_emulator("combined.csv")
     m = res.manifest
     assert m["card_profile"]["sample_period_s"] == model.dt == pytest.approx(976.5625e-6)
     samples = np.array([s for s, _, _ in model.truth])
@@ -82,7 +82,7 @@ def test_contour_plays_at_the_true_sample_period_within_the_limits() -> None:
 
 
 def test_a_fault_after_the_run_is_still_reported() -> None:
-    model, c, res = run_on_emulator("tm1.csv")
+    model, c, _res = run_on_emulator("tm1.csv")
     assert 0 in model.threads  # parked, so automatic subroutines still run on this generation
     c.unsolicited.clear()
     c.send("ER 1,1,1,1,1,1")  # the holding error of a loaded leg is more than a count
@@ -90,3 +90,25 @@ def test_a_fault_after_the_run_is_still_reported() -> None:
         model.tick(0.05)
         c.poll(0.0)
     assert b"YTGEN POSERR" in bytes(c.unsolicited)
+
+
+@pytest.mark.parametrize(("state", "motor_off"), [("power-up", 1.0), ("homed", 0.0)])
+def test_emulate_command_starts_in_the_state_asked(state: str, motor_off: float) -> None:
+    import subprocess
+    import sys
+
+    from yterm_gen.link.client import CardClient
+
+    proc = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--state", state],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = proc.stdout.readline().strip()  # type: ignore[union-attr]
+        assert url.startswith("socket://"), proc.stderr.read() if proc.stderr else url  # type: ignore[union-attr]
+        with CardClient(url, timeout=3.0) as c:
+            # The register reads 0 where the legs were (homed: it sags a little under the load it holds).
+            assert abs(c.query_number("MG _TPA")) < (1 if state == "power-up" else 1000)
+            assert c.query_number("MG _MOA") == motor_off
+            assert c.send_raw("MG 5{F3.0}") == [" 005"]
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)

@@ -344,3 +344,19 @@ def test_drive_force_warning_names_leg_time_and_force(combined: object) -> None:
     assert re.search(r"^leg \d needs \d+ N at t = \d+\.\d+ s; at TL 7\.8828 V the drive gives 835 N if the amplifier "
                      r"gain 0\.382 is in A/V \(estimate\)", w), w
     assert hard.manifest["drive"]["peak_leg_force_n"] > 835.0
+
+
+def test_compile_names_the_unmeasured_card_facts_it_relies_on(tmp_path: Path, combined: object) -> None:
+    w = combined.card_warnings  # type: ignore[attr-defined]
+    assert len(w) == 1 and "behaviour.bg_in_contour" in w[0] and "ytgen commission" in w[0]
+    assert "format.sign_space" not in w[0]  # the log does not depend on it (explicit separators)
+    # A commissioned profile (every such fact measured) compiles without the warning.
+    text = default_card_path().read_text()
+    for key in load_card_profile(default_card_path()).assumed():
+        name = key.split(".")[1]
+        text = re.sub(rf"(?m)^({name} = {{ value = [^,]+, status = )\"[a-z-]+\"", r'\1"measured"', text)
+    card = tmp_path / "measured.toml"
+    card.write_text(text)
+    assert load_card_profile(card).assumed() == []
+    opts = CompileOptions(default_platform_path(), card, default_gains_path(), resource_dir("templates"))
+    assert compile_file(data_path("motions", "tm1.csv"), opts).card_warnings == []

@@ -461,7 +461,7 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
             (stage / f"{result.name}.report.html").write_text(result.report_html)
     for line in result.summary:
         click.echo(line)
-    for w in result.warnings:
+    for w in result.warnings + result.card_warnings:
         click.echo(f"warning: {w}", err=True)
     click.echo(f"-> {output}/{result.name}.dmc, .annotated.txt, .manifest.json, .budget.txt")
 
@@ -589,10 +589,14 @@ def _client(port: str, baud: int | None) -> Any:
 @click.option("--speed", type=click.FloatRange(0.01, 1000.0), default=1.0, show_default=True,
               help="Card seconds per wall second (1 = real time).")
 @click.option("--no-servo", is_flag=True, help="Axes follow their command exactly (no servo model).")
+@click.option("--state", type=click.Choice(["homed", "power-up"]), default="homed", show_default=True,
+              help="Start as a homing procedure leaves the card (legs at neutral, motors on), or as the card "
+                   "powers up (registers 0 wherever the legs are, motors off, legs sunk onto their lower stops).")
 @click.option("--daq-out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="On exit, write the run's ground truth (truth.csv) and the DAQ file the lab's IMU and sync "
                    "line would have recorded (daq.lvm, per data/daq/colivri-sen.toml) into this folder.")
-def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, daq_out: Path | None) -> None:
+def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, state: str,
+                daq_out: Path | None) -> None:
     """Emulate the SMC-2000 with the bundled card profile and platform until Ctrl-C.
 
     The emulated card interprets the card language (the parser of ytgen check). It runs the six
@@ -603,7 +607,7 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, da
 
     if use_pty == (tcp is not None):
         raise click.UsageError("give exactly one of --pty or --tcp HOST:PORT")
-    model = build_model({"servo": "0" if no_servo else "1"})
+    model = build_model({"servo": "0" if no_servo else "1", "state": state})
     if daq_out is not None:
         model.truth_every = 1
     if use_pty:
@@ -729,6 +733,43 @@ def probe_cmd(port: str, baud: int | None, output: Path) -> None:
     if report["refused"]:
         click.echo(f"  refused: {', '.join(report['refused'])}")
     click.echo(f"-> {output}")
+
+
+@main.command("commission")
+@_port_option
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Card profile to write (use it with --card); the report goes beside it as .report.txt.")
+@click.option("--time-probe", "time_probe_s", type=click.FloatRange(1.0, 3600.0), default=60.0, show_default=True,
+              help="Host seconds between the two TIME readings that measure the servo sample period.")
+@click.option("--torque-axis", type=click.Choice(list("ABCDEFGH")), default="A", show_default=True,
+              help="Axis whose torque is read to settle its unit (only if its motor is already on).")
+def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: float, torque_axis: str) -> None:
+    """Settle the card profile's open facts on the card, without motion.
+
+    Probes number formats, the servo sample period (TIME against the host clock), the torque unit,
+    the LS format, error codes, DM redefinition, contour exit, buffer depth and starvation on a
+    zero-increment contour, automatic subroutines without thread 0, and the program limits. Writes
+    a profile whose settled facts say "measured", and a report. Commissioning replaces the card's
+    program with its test programs: upload the motion program afterwards. See docs/commissioning.md.
+    """
+    from yterm_gen.card import default_card_path, load_card_profile
+    from yterm_gen.link.commission import commission, commissioned_profile, report_text
+    from yterm_gen.link.probe import card_profile_toml
+
+    if not output.parent.is_dir():
+        raise YtgenError(f"{output}: its folder does not exist")
+    client, _ = _client(port, baud)
+    bundled = load_card_profile(default_card_path())
+    with client:
+        result = commission(client, bundled, time_probe_s=time_probe_s, torque_axis=torque_axis)
+    measured = commissioned_profile(bundled, result, port)
+    report = report_text(bundled, result, port)
+    atomic_write(output, card_profile_toml(measured, [
+        f"Card profile written by ytgen commission on {port}: settled facts say \"measured\".",
+        f"Left open: {', '.join(result.unsettled) or 'none'}"]))
+    atomic_write(output.with_suffix(".report.txt"), report)
+    click.echo(report, nl=False)
+    click.echo(f"-> {output}, {output.with_suffix('.report.txt').name}")
 
 
 @main.command("analyze")

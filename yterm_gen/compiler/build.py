@@ -89,6 +89,7 @@ class Compiled:
     manifest: dict[str, Any]
     report_html: str | None = None
     warnings: list[str] = field(default_factory=list)
+    card_warnings: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -347,7 +348,11 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         from yterm_gen.report import simulate_report
 
         report_html = simulate_report(traj.cueing_doc, traj.cueing_results)
-    return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings)
+    assumed = profile.assumed()
+    card_warnings = [(f"the card profile {profile.path.name} holds facts the program's safety or its logged data "
+                      f"depend on that are not measured on this card: {', '.join(assumed)}; settle them with ytgen "
+                      "commission (docs/commissioning.md) and compile with --card")] if assumed else []
+    return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings, card_warnings)
 
 
 def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,

@@ -175,7 +175,7 @@ class CardClient:
                     break
         return bytes(got)
 
-    def _reply(self, command: str, expected: int) -> list[str]:
+    def _reply(self, command: str, expected: int, strip: bool = True) -> list[str]:
         """Collect ``expected`` acknowledgements; return the data lines before them."""
         deadline = time.monotonic() + self.timeout
         lines: list[str] = []
@@ -191,7 +191,8 @@ class CardClient:
             if not current and b == ord("?"):
                 raise _Refused(command)
             if b == ord("\n"):
-                lines.append(current.decode("ascii", "replace").rstrip("\r").strip())
+                text = current.decode("ascii", "replace").rstrip("\r")
+                lines.append(text.strip() if strip else text)
                 current.clear()
                 continue
             current.append(b)
@@ -215,6 +216,15 @@ class CardClient:
         self.write(command.encode("ascii") + b"\r")
         try:
             return self._reply(command, expected)
+        except _Refused:
+            code, text = self.tell_code()
+            raise CardCommandError(command, code, text) from None
+
+    def send_raw(self, command: str) -> list[str]:
+        """As :meth:`send`, with the data lines as the card printed them (leading blanks kept)."""
+        self.write(command.encode("ascii") + b"\r")
+        try:
+            return self._reply(command, _count_statements(command), strip=False)
         except _Refused:
             code, text = self.tell_code()
             raise CardCommandError(command, code, text) from None

@@ -68,12 +68,17 @@ def probe(client: CardClient, profile: CardProfile, port: str, baud: int) -> tup
 
 
 def profile_toml(profile: CardProfile, report: dict[str, Any]) -> str:
-    """A complete card profile in the format of data/cards/smc2000.toml."""
-    out = ["# Card profile written by ytgen probe; values with status \"measured\" were read from the card.",
-           f"# Firmware: {report['firmware']}",
-           f"# Refused probes: {', '.join(report['refused']) or 'none'}; features: "
-           + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in report["features"].items()),
-           'schema = "ytgen-card/1"', f"card = {toml_value(profile.name)}", ""]
+    """A complete card profile in the format of data/cards/smc2000.toml, after a probe."""
+    return card_profile_toml(profile, [
+        "Card profile written by ytgen probe; values with status \"measured\" were read from the card.",
+        f"Firmware: {report['firmware']}",
+        f"Refused probes: {', '.join(report['refused']) or 'none'}; features: "
+        + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in report["features"].items())])
+
+
+def card_profile_toml(profile: CardProfile, comments: list[str]) -> str:
+    """A complete card profile in the format of data/cards/smc2000.toml, behind comment lines."""
+    out = [*(f"# {c}" for c in comments), 'schema = "ytgen-card/1"', f"card = {toml_value(profile.name)}", ""]
     sections: dict[str, list[str]] = {}
     for key, lim in profile.entries.items():
         section, _, name = key.partition(".")

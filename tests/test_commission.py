@@ -1,0 +1,62 @@
+"""ytgen commission against emulated cards: every fact the emulator models is settled, whichever way."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from yterm_gen.card import default_card_path, load_card_profile
+from yterm_gen.emulator.protocol_ytsim import build_model
+from yterm_gen.emulator.transport import TcpTransport, serve_in_thread
+
+BUNDLED = load_card_profile(default_card_path())
+
+#: Two cards that differ from each other in every fact the emulator models.
+CARDS = {
+    "as-documented": {},
+    "other": {"format.sign_space": False, "format.mg_separator": " ", "format.mg_decimals": 3,
+              "format.variable_digits": 8, "format.variable_decimals": 2, "format.position_digits": 9,
+              "format.ls_first_line": 1, "format.ls_number_width": 4, "format.torque_unit": "lsb",
+              "servo.sample_period": 0.001, "behaviour.redimension": "refuse", "behaviour.bg_in_contour": False,
+              "behaviour.contour_starved": "error42", "behaviour.contour_full": "refuse",
+              "contour.buffer_segments": 2, "behaviour.handlers_need_thread0": False, "program.lines": 500,
+              "program.line_chars": 70, "program.labels": 100, "program.name_chars": 8},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("card", list(CARDS))
+def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> None:
+    truth = BUNDLED.with_facts(CARDS[card]) if CARDS[card] else BUNDLED
+    transport = TcpTransport(build_model({}, truth), speed=1.0)
+    thread = serve_in_thread(transport)
+    out = tmp_path / "card.toml"
+    try:
+        proc = subprocess.run([sys.executable, "-m", "yterm_gen", "commission", "--port",
+                               f"socket://127.0.0.1:{transport.address[1]}", "-o", str(out), "--time-probe", "4"],
+                              capture_output=True, text=True, timeout=300, check=False)
+    finally:
+        transport.stop()
+        thread.join(2.0)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    written = load_card_profile(out)  # a valid profile
+    raw = tomllib.loads(out.read_text())
+    assert raw["schema"] == "ytgen-card/1"
+    report = (tmp_path / "card.report.txt").read_text()
+    modelled = ["format.sign_space", "format.mg_separator", "format.mg_decimals", "format.variable_digits",
+                "format.variable_decimals", "format.position_digits", "format.ls_first_line",
+                "format.ls_number_width", "format.torque_unit", "servo.sample_period", "behaviour.redimension",
+                "behaviour.bg_in_contour", "behaviour.contour_starved", "behaviour.contour_full",
+                "contour.buffer_segments", "behaviour.handlers_need_thread0", "program.lines", "program.line_chars",
+                "program.labels", "program.name_chars"]
+    for key in modelled:
+        assert written.limit(key).status == "measured", (key, report)
+        assert written[key] == truth[key], (key, written[key], truth[key], report)
+    assert "0 left open" in report.splitlines()[0]
+    # Nothing moved: every leg where the emulated card held it.
+    model = transport.model
+    assert all(abs(ax.commanded - ax.register()) < 600 for ax in model.axes.values() if ax.servo_on)
