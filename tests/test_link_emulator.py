@@ -414,7 +414,7 @@ def _compiled(tmp_path, gains_error_limit: int | None = None):  # type: ignore[n
     return res
 
 
-def test_a_fault_during_the_run_stops_and_turns_the_motors_off(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_fault_during_the_run_stops_and_reports_what_the_card_says(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import run_program
 
     res = _compiled(tmp_path, gains_error_limit=60)  # far below the gravity sag: trips at once
@@ -422,11 +422,14 @@ def test_a_fault_during_the_run_stops_and_turns_the_motors_off(tmp_path) -> None
     upload(c, res.files["surge-step.dmc"].decode("ascii"))
     out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, timeout_s=30.0)
     assert out["status"] == "fault: YTGEN POSERR"
-    assert out["run"]["stop"] == ["AB: ok", "MO: ok"]
-    assert not any(ax.servo_on for ax in model.axes.values()) and not model.threads
+    # The host never turns a motor off; those off here were turned off by the card's OE 1, and
+    # the record says so instead of claiming a stop it did not make.
+    off = "".join(a for a in "ABCDEF" if not model.axes[a].servo_on)
+    assert out["run"]["stop"] == ["ST: ok", "stopped", f"motors off: {off}" if off else "servo on, holding"]
+    assert not model.contour_axes
 
 
-def test_ctrl_c_during_the_run_stops_and_turns_the_motors_off(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_ctrl_c_during_the_run_stops_under_control_with_the_servo_on(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import run_program
 
     res = _compiled(tmp_path)
@@ -439,8 +442,8 @@ def test_ctrl_c_during_the_run_stops_and_turns_the_motors_off(tmp_path) -> None:
 
     out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, progress=interrupt,
                       timeout_s=30.0)
-    assert out["status"] == "interrupted" and out["run"]["stop"] == ["AB: ok", "MO: ok"]
-    assert not any(ax.servo_on for ax in model.axes.values()) and not model.threads
+    assert out["status"] == "interrupted" and out["run"]["stop"] == ["ST: ok", "stopped", "servo on, holding"]
+    assert all(model.axes[a].servo_on for a in "ABCDEF")  # holding, not sinking
     assert not model.contour_axes
 
 

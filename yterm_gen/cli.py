@@ -676,7 +676,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
     Checks that the card holds exactly that program. Asks for confirmation (a person may be on the
     platform). Starts #RUN and writes RUN/card.log (every streamed line with a host timestamp),
     RUN/arrays.csv (recorded arrays, if any), RUN/manifest.json and RUN/run.json. Ctrl-C or any
-    error stops motion at once and turns the motors off. Exit code 1 if the run did not complete.
+    error stops motion under control (ST) with the servos on, and what the card reports afterwards is
+    recorded. Exit code 1 if the run did not complete.
     """
     from yterm_gen.link.run import expected_duration, load_manifest, run_program
     from yterm_gen.tables import staged_outputs
@@ -706,7 +707,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
         (stage / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
     if result["status"] != "done":
-        raise YtgenError(f"the run did not complete ({result['status']}); motion was stopped and motors turned off")
+        stop = "; ".join(result["run"].get("stop", [])) or "no stop was sent"
+        raise YtgenError(f"the run did not complete ({result['status']}); after the stop the card reports: {stop}")
 
 
 @main.command("probe")

@@ -3,7 +3,8 @@
 The card must hold exactly the manifest's program (the file's hash matches the manifest and the
 card's listing matches the file). Then ``XQ #RUN`` starts it. Every streamed line is kept with a
 host timestamp. The run ends on ``YTGEN DONE``, on a fault message, or at a deadline. Ctrl-C or
-any error stops motion at once and turns the motors off (``AB`` then ``MO``). After the run, the
+any error stops motion under control with the servos on (``ST``), and the record says what the card
+reports afterwards. After the run, the
 logging arrays (if the program logged to arrays) are uploaded with ``QU``.
 """
 
@@ -83,15 +84,33 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     return manifest, program, data.decode("ascii")
 
 
-def emergency_stop(client: CardClient) -> list[str]:
-    """Abort motion and programs, then turn every motor off; report what the card said."""
+def emergency_stop(client: CardClient, axes: str = "ABCDEF") -> list[str]:
+    """Stop motion under control and leave the servos on; report what the card says afterwards.
+
+    ``ST`` decelerates every axis at its DC and ends contour mode; the motors stay on and hold, since
+    the ball screws back-drive and a motor turned off lets its leg sink under the platform. The
+    report says what the card reports after the stop (motion flags, motors that are off), not
+    what was attempted.
+    """
     said = []
-    for cmd in ("AB", "MO"):
-        try:
-            client.send(cmd)
-            said.append(f"{cmd}: ok")
-        except YtgenError as exc:
-            said.append(f"{cmd}: {exc}")
+    try:
+        client.send("ST")
+        said.append("ST: ok")
+    except YtgenError as exc:
+        said.append(f"ST: {exc}")
+        return said
+    try:
+        moving = 1.0
+        for _ in range(50):
+            moving = client.query_number("MG " + "|".join(f"_BG{a}" for a in axes))
+            if moving == 0:
+                break
+            client.poll(0.05)
+        said.append("stopped" if moving == 0 else "still moving after 2.5 s")
+        off = [a for a in axes if client.query_number(f"MG _MO{a}") != 0]
+        said.append(f"motors off: {''.join(off)}" if off else "servo on, holding")
+    except YtgenError as exc:
+        said.append(f"state after the stop unknown: {exc}")
     return said
 
 
