@@ -27,3 +27,9 @@ def lvm_dir() -> Path:
     path = Path(__file__).resolve().parent / "fixtures" / "lvm"
     assert path.is_dir(), f"{path} is missing"
     return path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Registered here as well as in pyproject.toml: the installed-wheel run in .ci/run uses
+    # neither the checkout's configuration nor its markers.
+    config.addinivalue_line("markers", "slow: tests that take more than a few seconds")
