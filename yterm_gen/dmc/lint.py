@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 from yterm_gen.card import CardProfile
 from yterm_gen.dmc.commands import AXIS_OPERANDS, COMMANDS, FUNCTIONS, PLAIN_OPERANDS
+from yterm_gen.dmc.parse import FORMAT as _FORMAT
 from yterm_gen.dmc.parse import Expr, ParseError, Statement, command_known, parse_expression, parse_program
 
 _LABEL_OK = re.compile(r"^#[A-Z][A-Z0-9]*$")
-_FORMAT = re.compile(r"\{(?:[FS$]\d+(?:\.\d+)?|N|\^\d+)\}")
 _NUMBER = re.compile(r"^-?\d+(\.\d*)?$")
 
 

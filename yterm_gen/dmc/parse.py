@@ -245,6 +245,9 @@ def split_top(text: str, sep: str) -> list[str]:
     return parts
 
 
+#: A format in an ``MG`` or tell statement: ``{Fn.m}`` / ``{$n.m}`` (groups 1-3), ``{N}`` (4),
+#: ``{^n}`` (5), ``{Sn}`` (6).
+FORMAT = re.compile(r"\{(F|\$)(\d+)(?:\.(\d+))?\}|\{(N)\}|\{\^(\d+)\}|\{S(\d+)\}")
 _LABEL = re.compile(r"^#([A-Za-z0-9_]*)")
 _ASSIGN = re.compile(r"^([A-Z][A-Z0-9]*)(\[(.*)\])?\s*=(?!=)(.*)$")
 

@@ -26,7 +26,7 @@ class Axis:
     servo_on: bool = False
     commanded: float = 0.0
     offset: float = 0.0          # true counts at register 0
-    true_fixed: float = 0.0      # the leg's true position without a servo model
+    true_fixed: float = 0.0      # the leg's true position without a servo model (follows the command)
     stop_low: float = -math.inf  # hard stops, true counts
     stop_high: float = math.inf
     kp: float = 6.0
@@ -52,13 +52,13 @@ class Axis:
     def true_counts(self, counts_per_rad: float | None) -> float:
         """The leg's true (unquantised) position in counts."""
         if self.sim is None or counts_per_rad is None:
-            return self.true_fixed if not self.servo_on else self.commanded + self.offset
+            return self.true_fixed
         return self.sim.angle * counts_per_rad
 
     def register(self) -> int:
         """The encoder register (``TP``)."""
         if self.sim is None:
-            return round(self.true_fixed - self.offset) if not self.servo_on else round(self.commanded)
+            return round(self.true_fixed - self.offset)
         return self.sim.counts - round(self.offset)
 
     def define(self, value: float, counts_per_rad: float | None) -> None:

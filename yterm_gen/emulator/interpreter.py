@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from yterm_gen.dmc.commands import AXIS_OPERANDS, FUNCTIONS, PLAIN_OPERANDS
+from yterm_gen.dmc.parse import FORMAT as _FORMAT
 from yterm_gen.dmc.parse import Expr, ParseError, Statement, command_known, parse_expression, split_top
 from yterm_gen.emulator.codes import CardError
 from yterm_gen.emulator.formatting import fixed, hexadecimal, plain
@@ -26,7 +27,6 @@ if TYPE_CHECKING:
     from yterm_gen.emulator.axes import Axis
     from yterm_gen.emulator.model import Thread
 
-_FORMAT = re.compile(r"\{(F|\$)(\d+)(?:\.(\d+))?\}|\{(N)\}|\{\^(\d+)\}|\{S(\d+)\}")
 _LOCAL = re.compile(r"^\{(F|\$)(\d+)(?:\.(\d+))?\}$")
 
 #: Reply formats of interrogations (``AC ?``): digits, decimals. AC, DC and SP follow the Optima
@@ -374,8 +374,6 @@ class Interpreter:
     def _cmd_MO(self, s: Statement, t: Thread | None) -> bool:
         for a in self._axes_arg(s):
             ax = self.axes[a]
-            if ax.sim is None:
-                ax.true_fixed = ax.commanded + ax.offset if ax.servo_on else ax.true_fixed
             ax.servo_on = False
             ax.profiling = False
             ax.velocity = 0.0

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from yterm_gen.card import CardProfile
-from yterm_gen.dmc.parse import parse_program, split_top
+from yterm_gen.dmc.parse import parse_program, parse_statement, split_top
 from yterm_gen.emulator.axes import Axis
 from yterm_gen.emulator.codes import CardError, code_table
 from yterm_gen.emulator.interpreter import Interpreter
@@ -137,8 +137,6 @@ class CardModel(Interpreter):
 
     def servo_here(self, letters: str | tuple[str, ...]) -> None:
         """Switch the motors of these axes on where they stand (what ``SH`` does, without a reply)."""
-        from yterm_gen.dmc.parse import parse_statement
-
         self._execute(parse_statement("SH " + "".join(letters), 0), None)
 
     # -- host side ----------------------------------------------------------------------------
@@ -254,8 +252,6 @@ class CardModel(Interpreter):
         self._run_immediate(split_top(line, ";") if line.strip() else [])
 
     def _run_immediate(self, parts: list[str]) -> None:
-        from yterm_gen.dmc.parse import parse_statement
-
         for k, part in enumerate(parts):
             try:
                 stmt = parse_statement(part, 0)

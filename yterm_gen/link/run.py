@@ -84,13 +84,13 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     return manifest, program, data.decode("ascii")
 
 
-def emergency_stop(client: CardClient, axes: str = "ABCDEF") -> list[str]:
+def emergency_stop(client: CardClient, axes: str) -> list[str]:
     """Stop motion under control and leave the servos on; report what the card says afterwards.
 
     ``ST`` decelerates every axis at its DC and ends contour mode; the motors stay on and hold, since
     the ball screws back-drive and a motor turned off lets its leg sink under the platform. The
     report says what the card reports after the stop (motion flags, motors that are off), not
-    what was attempted.
+    what was attempted. ``axes`` are the legs' card axes (the manifest's).
     """
     said = []
     try:
@@ -159,6 +159,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     if not confirm():
         raise RunError("cancelled before start; nothing moved")
     capture = LogCapture()
+    axes = "".join(manifest["platform"]["card_axes"])
     client.on_unsolicited = capture.feed
     expected = expected_duration(manifest)
     deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
@@ -179,20 +180,20 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             if fault:
                 status = f"fault: {fault}"
                 record["errors"].append(fault)
-                record["stop"] = emergency_stop(client)
+                record["stop"] = emergency_stop(client, axes)
                 break
             if clock() > deadline:
                 status = "timeout"
-                record["stop"] = emergency_stop(client)
+                record["stop"] = emergency_stop(client, axes)
                 break
             if progress is not None:
                 progress(clock() - t_start, expected)
     except KeyboardInterrupt:
-        record["stop"] = emergency_stop(client)
+        record["stop"] = emergency_stop(client, axes)
         status = "interrupted"
     except (CardLinkError, YtgenError) as exc:
         record["errors"].append(str(exc))
-        record["stop"] = emergency_stop(client)
+        record["stop"] = emergency_stop(client, axes)
         status = "link error"
     finally:
         client.on_unsolicited = None
