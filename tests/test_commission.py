@@ -60,3 +60,15 @@ def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> No
     # Nothing moved: every leg where the emulated card held it.
     model = transport.model
     assert all(abs(ax.commanded - ax.register()) < 600 for ax in model.axes.values() if ax.servo_on)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--port", "/dev/ytgen-no-such-port", "-o", "{tmp}/nodir/card.toml"], "its folder does not exist"),
+    (["--port", "/dev/ytgen-no-such-port", "-o", "{tmp}/card.toml"], "cannot open /dev/ytgen-no-such-port"),
+])
+def test_commission_refuses_bad_input_in_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "yterm_gen", "commission", *(a.format(tmp=tmp_path) for a in args)],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 1 and message in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
