@@ -79,8 +79,74 @@ class Transcript:
             raise AssertionError(f"transcript not consumed: {self.pairs}")
 
 
+_HOMING: dict[str, object] = {}
+
+
+def homing_compiled(platform=None):  # type: ignore[no-untyped-def]
+    """The homing program of a platform (the bundled one by default), compiled once per session."""
+    from yterm_gen.card import default_card_path
+    from yterm_gen.compiler.build import CompileOptions, compile_homing
+    from yterm_gen.compiler.gains import default_gains_path
+    from yterm_gen.resources import default_platform_path, resource_dir
+
+    platform = platform or default_platform_path()
+    if str(platform) not in _HOMING:
+        _HOMING[str(platform)] = compile_homing(CompileOptions(platform, default_card_path(), default_gains_path(),
+                                                               resource_dir("templates")))
+    return _HOMING[str(platform)]
+
+
+def run_until(model, c, messages, *, seconds: float = 600.0, heartbeat: int = 20):  # type: ignore[no-untyped-def]
+    """Tick the emulated card and read its output, renewing the watchdog as ytgen run does, until one
+    of ``messages`` (bytes) appears; return it (None at the deadline)."""
+    deadline = model.sample + round(seconds / model.dt)
+    k = 0
+    while model.sample < deadline:
+        model.tick(0.05)
+        c.poll(0.0)
+        k += 1
+        if k % 4 == 0:
+            c.send(f"YHB={heartbeat}")
+        for m in messages:
+            if m in c.unsolicited:
+                return m
+    return None
+
+
+def home(model, c, platform=None) -> None:  # type: ignore[no-untyped-def]
+    """Run the homing program on an emulated card, as the lab does: upload, SH, XQ #HOME."""
+    from yterm_gen.link.upload import upload
+
+    res = homing_compiled(platform)
+    upload(c, res.files["home.dmc"].decode("ascii"))
+    c.unsolicited.clear()
+    for command in res.manifest["before_servo"]:
+        c.send(command)
+    c.send("SH ABCDEF")
+    c.send("XQ #HOME")
+    got = run_until(model, c, [b"YTGEN HOMED", b"YTGEN HOLDING", b"YTGEN HOME FAILED"], seconds=30.0)
+    if got != b"YTGEN HOMED":
+        raise AssertionError(f"homing did not end in YTGEN HOMED: {got} {model.errors} {c.unsolicited[-300:]!r}")
+    c.unsolicited.clear()
+
+
+def homed_card(servo: bool = True, profile=None, platform=None, **options):  # type: ignore[no-untyped-def]
+    """A power-up emulated card, homed by the homing program; returns (model, client)."""
+    from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
+    from yterm_gen.link.client import CardClient, open_port
+
+    if platform is not None:
+        options["platform"] = str(platform)
+    model = build_model({"servo": "1" if servo else "0", **options}, profile)
+    key = f"homed{id(model)}"
+    shared_models[key] = model
+    c = CardClient(open_port(f"ytsim://?id={key}", 19200), timeout=1.0)
+    home(model, c, platform)
+    return model, c
+
+
 def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None):  # type: ignore[no-untyped-def]
-    """Compile a motion, upload it to an emulated card with the servo model, and run it.
+    """Compile a motion, home an emulated card with the servo model, upload the motion and run it.
 
     ``motion`` is a bundled motion's name or a path. The card records its ground truth at every
     sample from half a second before the start (the lab's DAQ records before the program starts).
@@ -93,8 +159,6 @@ def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None)
     from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.compiler.build import CompileOptions, compile_file
     from yterm_gen.compiler.gains import default_gains_path
-    from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
-    from yterm_gen.link.client import CardClient, open_port
     from yterm_gen.link.upload import upload
     from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
@@ -108,22 +172,18 @@ def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None)
     path = Path(motion) if Path(motion).is_absolute() else data_path("motions", motion)
     res = compile_file(path, opts)
     profile = load_card_profile(default_card_path()).with_facts(facts) if facts else None
-    model = build_model({"servo": "1"}, profile)
-    key = f"run{id(model)}"
-    shared_models[key] = model
-    c = CardClient(open_port(f"ytsim://?id={key}", 19200), timeout=1.0)
-    upload(c, res.files[f"{res.manifest['name']}.dmc"].decode("ascii"))
+    platform = None if opts.platform_path == default_platform_path() else opts.platform_path
+    model, c = homed_card(True, profile, platform)
+    upload(c, res.files[f"{res.manifest['name']}.dmc"].decode("ascii"), park=res.manifest["park"])
     model.truth_every = 1
     model.tick(0.5)
-    c.send("XQ #RUN")
-    deadline = model.sample + round(600.0 / model.dt)
-    while b"YTGEN DONE" not in c.unsolicited:
-        model.tick(0.05)
-        c.poll(0.0)
-        if model.sample > deadline or any(m in c.unsolicited for m in (b"YTGEN POSERR", b"YTGEN CMDERR",
-                                                                        b"YTGEN LIMIT")):
-            raise AssertionError(f"the emulated run did not end in YTGEN DONE: {model.errors} "
-                                 f"{c.unsolicited[-200:]!r}")
+    c.send("SH ABCDEF")
+    c.send("YHB=20;XQ #RUN")
+    got = run_until(model, c, [b"YTGEN DONE", b"YTGEN POSERR", b"YTGEN CMDERR", b"YTGEN LIMIT", b"YTGEN NOT",
+                               b"YTGEN WATCHDOG", b"YTGEN HOLDING"])
+    if got != b"YTGEN DONE":
+        raise AssertionError(f"the emulated run did not end in YTGEN DONE: {got} {model.errors} "
+                             f"{c.unsolicited[-300:]!r}")
     return model, c, res
 
 

@@ -33,15 +33,42 @@ def _log(tmp_path, c, manifest):  # type: ignore[no-untyped-def]
     return read_card_log(path, manifest["logging"]["columns"])
 
 
+@pytest.fixture(scope="module")
+def negative_platform(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """The bundled platform with registers defined far below zero, legs 2 and 5 counting the other way:
+    every logged position is negative, and the way down runs towards larger counts on two legs."""
+    import re
+
+    text = default_platform_path().read_text()
+    text = re.sub(r"offset_counts = \{ value = \[[^]]*\]", "offset_counts = { value = [-400000, -300000, -400000, "
+                  "-400000, -300000, -400000]", text)
+    text = re.sub(r"direction = \{ value = \[[^]]*\]", "direction = { value = [1, -1, 1, 1, -1, 1]", text)
+    path = tmp_path_factory.mktemp("neg") / "negative.toml"
+    path.write_text(text)
+    return path
+
+
+def _opts(platform):  # type: ignore[no-untyped-def]
+    from yterm_gen.card import default_card_path
+    from yterm_gen.compiler.build import CompileOptions
+    from yterm_gen.compiler.gains import default_gains_path
+    from yterm_gen.resources import resource_dir
+
+    return CompileOptions(platform, default_card_path(), default_gains_path(), resource_dir("templates"))
+
+
 @pytest.mark.parametrize("sign_space", [True, False])
-def test_log_of_a_run_with_every_leg_negative_parses_completely(sinking, tmp_path, sign_space: bool) -> None:  # type: ignore[no-untyped-def]
-    _model, c, res = run_on_emulator(str(sinking), facts={"format.sign_space": sign_space})
+def test_log_of_a_run_with_every_leg_negative_parses_completely(sinking, negative_platform, tmp_path,
+                                                                sign_space: bool) -> None:  # type: ignore[no-untyped-def]
+    model, c, res = run_on_emulator(str(sinking), facts={"format.sign_space": sign_space},
+                                    opts=_opts(negative_platform))
+    assert not model.errors
     log = _log(tmp_path, c, res.manifest)
     text = bytes(c.unsolicited).decode("ascii")
     lines = [ln for ln in text.splitlines() if ln.startswith("L")]
     assert log.corrupted == 0 and len(log.card_ticks) == len(lines) > 30
     pos = log.values[:, :6]
-    assert (pos < -10_000).all(axis=1).sum() > len(lines) / 3  # legs well below neutral
+    assert (pos < -10_000).all(axis=1).all()  # every register reads well below zero
     # Torque in volts to 0.1 mV: fractional values within the DAC's +-10 V.
     torque = log.values[:, 12:]
     assert np.abs(torque).max() < 10.0 and np.any(np.abs(torque - np.round(torque)) > 1e-3)
@@ -54,11 +81,12 @@ def test_log_of_a_run_with_every_leg_negative_parses_completely(sinking, tmp_pat
 def test_contour_exit_and_return_whatever_the_motion_flags_say(sinking, facts) -> None:  # type: ignore[no-untyped-def]
     model, _c, res = run_on_emulator(str(sinking), facts=facts)
     model.tick(0.3)  # the logger ends at its next turn
-    # Back at neutral, servo on, no error; thread 0 stays parked, the logger has ended.
+    # Landed on the park, motors off, no error; thread 0 stays, the logger and the watchdog have ended.
     assert not model.errors and sorted(model.threads) == [0]
-    neutral = res.manifest["moves"]["neutral_counts"]
-    assert all(model.axes[a].servo_on for a in "ABCDEF")
-    np.testing.assert_allclose([model.axes[a].commanded for a in "ABCDEF"], neutral)
+    park = res.manifest["park"]
+    assert not any(model.axes[a].servo_on for a in "ABCDEF")
+    regs = np.array([model.axes[a].register() for a in "ABCDEF"])
+    assert np.abs(regs - park["park"]).max() <= park["tolerance_counts"]
     assert not model.cw_msb and not model.cw_drop  # CW 2,0 restored
 
 
@@ -81,19 +109,20 @@ def test_contour_plays_at_the_true_sample_period_within_the_limits() -> None:
     assert speed.max() <= plat.actuator.speed_max_m_s
 
 
-def test_a_fault_after_the_run_is_still_reported() -> None:
+def test_a_stop_after_the_run_finds_the_platform_parked() -> None:
     model, c, _res = run_on_emulator("tm1.csv")
-    assert 0 in model.threads  # parked, so automatic subroutines still run on this generation
+    assert 0 in model.threads  # thread 0 stays, so automatic subroutines still run on this generation
     c.unsolicited.clear()
-    c.send("ER 1,1,1,1,1,1")  # the holding error of a loaded leg is more than a count
+    c.send("YSTN=0;XQ #YSTOP,0")  # what the host sends to stop
     for _ in range(20):
         model.tick(0.05)
         c.poll(0.0)
-    assert b"YTGEN POSERR" in bytes(c.unsolicited)
+    assert b"YTGEN MOTORS OFF" in bytes(c.unsolicited)
+    assert not any(model.axes[a].servo_on for a in "ABCDEF") and not model.errors
 
 
-@pytest.mark.parametrize(("state", "motor_off"), [("power-up", 1.0), ("homed", 0.0)])
-def test_emulate_command_starts_in_the_state_asked(state: str, motor_off: float) -> None:
+@pytest.mark.parametrize(("state", "register"), [("power-up", 0.0), ("parked", 100000.0)])
+def test_emulate_command_starts_in_the_state_asked(state: str, register: float) -> None:
     import subprocess
     import sys
 
@@ -105,9 +134,9 @@ def test_emulate_command_starts_in_the_state_asked(state: str, motor_off: float)
         url = proc.stdout.readline().strip()  # type: ignore[union-attr]
         assert url.startswith("socket://"), proc.stderr.read() if proc.stderr else url  # type: ignore[union-attr]
         with CardClient(url, timeout=3.0) as c:
-            # The register reads 0 where the legs were (homed: it sags a little under the load it holds).
-            assert abs(c.query_number("MG _TPA")) < (1 if state == "power-up" else 1000)
-            assert c.query_number("MG _MOA") == motor_off
+            # Motors off, legs on their stops; the register reads 0 there, or what homing defines.
+            assert c.query_number("MG _TPA") == register
+            assert c.query_number("MG _MOA") == 1.0
             assert c.send_raw("MG 5{F3.0}") == [" 005"]
     finally:
         proc.terminate()

@@ -28,11 +28,27 @@ CARDS = {
 }
 
 
+def _holding(model):  # type: ignore[no-untyped-def]
+    """The platform lifted to neutral and held there by the servos, as a motion program leaves it when
+    it is stopped mid-run: the loaded axes whose torque commissioning reads."""
+    from kinematics import leg_lengths
+    from yterm_gen.platform import load_platform
+    from yterm_gen.resources import default_platform_path
+
+    plat = load_platform(default_platform_path())
+    neutral = plat.encoder.to_counts(leg_lengths(plat.geometry.home_pose, plat.geometry))[0]
+    for leg, a in enumerate(plat.card_axes):
+        model.axes[a].sim.angle = neutral[leg] / model.counts_per_rad
+    model.define_registers(dict(zip(plat.card_axes, neutral, strict=True)))
+    model.servo_here(plat.card_axes)
+    return model
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("card", list(CARDS))
 def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> None:
     truth = BUNDLED.with_facts(CARDS[card]) if CARDS[card] else BUNDLED
-    transport = TcpTransport(build_model({}, truth), speed=1.0)
+    transport = TcpTransport(_holding(build_model({"state": "parked"}, truth)), speed=1.0)
     thread = serve_in_thread(transport)
     out = tmp_path / "card.toml"
     try:

@@ -62,18 +62,25 @@ def test_program_structure_and_protections(combined: object) -> None:
     text = combined.files["combined.dmc"].decode("ascii")  # type: ignore[attr-defined]
     prog = parse_program(text)
     assert "#AUTO" not in prog.labels  # never moves at power-up
-    for label in ("#RUN", "#SETUP", "#POSERR", "#LIMSWI", "#CMDERR", "#LOG", "#NOHOME", "#VER"):
+    for label in ("#RUN", "#SETUP", "#POSERR", "#LIMSWI", "#CMDERR", "#LOG", "#NOHOME", "#VER", "#YSTOP",
+                  "#YLAND", "#YLIFT", "#YWDOG", "#YHOLD"):
         assert label in prog.labels
     names = [s.name for s in prog.statements if s.kind == "command"]
     for cmd in ("KP", "KD", "KI", "TL", "ER", "OE", "FL", "BL", "CW"):
         assert cmd in names
+    # The program never turns a servo on (the host does, after a verified upload), never burns,
+    # and never lets a position error turn a motor off (OE 0): the screws back-drive.
+    assert not {"SH", "BP", "BV", "BN"} & set(names)
+    assert "\rOE 0,0,0,0,0,0\r" in text
     assert re.search(r"\rKP 12\.9,12\.9,12\.9,12\.9,12\.9,12\.9\r", text)
     assert re.search(r"\rKD 290,290,290,290,290,290\r", text)
     # The motion bit goes high just before contour mode, low after it. Contour mode ends the
     # documented way (DT 0, a record of zeros), then the program waits on the motion flags.
     i_sb, i_cm, i_end = text.index("SB 1\r"), text.index("CM ABCDEF"), text.index("DT 0;CD 0,0,0,0,0,0\rWT ")
     i_wait = text.index("\r#CEND\rJP #CEND,_BGA|_BGB|_BGC|_BGD|_BGE|_BGF\r", i_end)
-    assert i_sb < i_cm < i_end < i_wait < text.index("CB 1;CB 2\r", i_end) < text.index("\rPA 0,0,0,0,0,0\r", i_wait)
+    zone = ",".join(str(v) for v in combined.manifest["park"]["zone_top"])  # type: ignore[attr-defined]
+    assert i_sb < i_cm < i_end < i_wait < text.index("CB 1;CB 2\r", i_end) < text.index(f"\rPA {zone}\r", i_wait)
+    assert text.index(f"\rPA {zone}\r", i_wait) < text.index("\rJS #YLAND\r", i_wait) < text.index('MG "YTGEN DONE"')
     # The wait covers the last segment (the contour buffer holds one), counted in servo samples.
     last = 1 << combined.manifest["contour"]["segment_exponents"][-1]  # type: ignore[attr-defined]
     assert f"\rWT {last + 2}\r" in text
@@ -83,16 +90,22 @@ def test_program_structure_and_protections(combined: object) -> None:
     assert 'MG " ",_TTA{F1.4}," ",_TTB{F1.4}," ",_TTC{F1.4}{N}' in text
     # What CW changed is restored before the program stops; thread 0 stays to catch faults.
     assert "\rCW 1;CW ,1\r" in text and 'MG "YTGEN DONE"\rCW 2;CW ,0\r#PARKED\rWT 100\rJP #PARKED\r' in text
-    # Handlers never return into the contour and never end thread 0.
+    # Handlers never return into the contour and never end thread 0: they all take #YSTOP, which
+    # stops with the servos on and lands on the park before a motor goes off.
     for label in ("#POSERR", "#LIMSWI", "#CMDERR"):
         body = text[text.index(label):].split("\r")
-        assert body[1] == "ST ABCDEF" and "ZS" in body[:7] and "JP #FAULT" in body[:7] and "EN" not in body[:7]
+        assert body[1].startswith("MG ") and body[2:4] == ["ZS", "JP #YSTOP"]
+    stop = text[text.index("\r#YSTOP\r"):text.index("\r#YLIFT\r")]
+    assert "ST ABCDEF" in stop and "JS #YLAND" in stop and "\rMO " not in stop
+    land = text[text.index("\r#YLAND\r"):].split("\r#YHOLD\r")[0]
+    assert land.index("JP #YHOLD,@ABS[_TPA") < land.index("MO ABCDEF")  # off only when resting on the stops
     # Accelerations are multiples of the card's 1024 counts/s^2 resolution, at least 1024.
     for line in text.split("\r"):
         if line.startswith(("AC ", "DC ")):
             assert all(int(v) % 1024 == 0 and int(v) >= 1024 for v in line[3:].split(","))
-    # Every axis is checked at neutral before anything moves.
-    assert text.count("JP #NOHOME,@ABS[_TP") == 6
+    # Every axis is checked on its park, and the homed flag, before anything moves.
+    assert text.count("JP #NOHOME,@ABS[_TP") == 6 and "JP #NOHOME,YHOMED<>" in text
+    assert text.index("JP #NOHOME,YHOMED<>") < text.index("JS #SETUP") < text.index("JS #YLIFT")
 
 
 def test_increments_sum_to_the_commanded_targets(combined: object) -> None:
@@ -312,7 +325,7 @@ def test_arrays_strategy_needs_the_capability(tmp_path: Path) -> None:
 
 
 def test_arrays_strategy_when_inline_does_not_fit(tmp_path: Path) -> None:
-    card = _array_card(tmp_path, lines=100)
+    card = _array_card(tmp_path, lines=200)
     out = tmp_path / "o"
     code, text = run("compile", "-o", str(out), "--card", str(card), "--log", "none")
     assert code == 0, text
@@ -328,7 +341,7 @@ def test_arrays_strategy_when_inline_does_not_fit(tmp_path: Path) -> None:
     np.testing.assert_array_equal(targets[0] + np.cumsum(rows[:, 2:], axis=0), targets[1:])
     assert lint(program, load_card_profile(card), ("QT", "QS", "QA", "QB", "QC", "QD", "QE", "QF")) == []
     assert lint(program, load_card_profile(card))  # without the declaration the arrays are undimensioned
-    assert program.index("YV=QT[YK-1]") < program.index("SH ABCDEF")  # data checked before any motion
+    assert program.index("YV=QT[YK-1]") < program.index("JS #YLIFT")  # data checked before any motion
 
 
 def test_drive_force_warning_names_leg_time_and_force(combined: object) -> None:

@@ -132,8 +132,8 @@ def test_encoder_quantisation_floor(platform: Platform) -> None:
 def test_encoder_round_trip_and_scale(platform: Platform) -> None:
     enc = platform.encoder
     assert enc.counts_per_m == pytest.approx(806299.2, abs=0.1)
-    L = np.full((1, 6), 1.0945 + 0.01)
-    np.testing.assert_allclose(enc.to_counts(L), 8062.992, atol=1e-3)
+    L = np.full((1, 6), 0.936 + 0.01)  # 10 mm above the lower stop, where homing defines 100000
+    np.testing.assert_allclose(enc.to_counts(L), 100000 + 8062.992, atol=1e-3)
     np.testing.assert_allclose(enc.to_lengths(enc.to_counts(L)), L, atol=1e-15)
 
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import itertools
-import re
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import Transcript, run_on_emulator
+from helpers import Transcript, homed_card, run_on_emulator, run_until
 
 from yterm_gen.card import default_card_path, load_card_profile
 from yterm_gen.compiler.build import CompileOptions, compile_file
@@ -142,21 +142,31 @@ def test_time_counts_servo_samples() -> None:
 
 
 # -- the whole path ------------------------------------------------------------------------------
+def _clock(c):  # type: ignore[no-untyped-def]
+    """The emulated card's own clock, for deadlines and heartbeats on the virtual-time port."""
+    model = c._io.model
+    return lambda: model.sample * model.dt
+
+
+def _parked(model, manifest) -> bool:  # type: ignore[no-untyped-def]
+    park = manifest["park"]
+    regs = np.array([model.axes[a].register() for a in "ABCDEF"])
+    return (not any(model.axes[a].servo_on for a in "ABCDEF")
+            and bool(np.abs(regs - park["park"]).max() <= park["tolerance_counts"]))
+
+
 def test_compile_upload_verify_run_collect() -> None:
     opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(),
                           resource_dir("templates"))
     res = compile_file(data_path("motions", "tm1.csv"), opts)
-    model, c = card(servo=True)
-    n = upload(c, res.files["tm1.dmc"].decode("ascii"))
+    model, c = homed_card()
+    n = upload(c, res.files["tm1.dmc"].decode("ascii"), park=res.manifest["park"])
     assert n == res.manifest["program"]["lines"]
-    assert c.query_number("MG _HX0") == 0.0  # upload never starts motion
+    assert c.query_number("MG _HX0") == 0.0  # upload never starts anything
+    c.send("SH ABCDEF")
     c.send("XQ #RUN")
-    for _ in range(4000):
-        c.poll(0.0)
-        if b"YTGEN DONE" in c.unsolicited or b"YTGEN NOT" in c.unsolicited:
-            break
+    assert run_until(model, c, [b"YTGEN DONE", b"YTGEN NOT", b"YTGEN POSERR", b"YTGEN CMDERR"]) == b"YTGEN DONE"
     text = bytes(c.unsolicited).decode("ascii")
-    assert "YTGEN DONE" in text, text[-300:]
     assert not model.errors
     rows = [ln.split() for ln in text.splitlines() if ln.startswith("L ")]
     assert len(rows) > 50 and all(len(r) == 1 + 1 + 18 for r in rows)
@@ -168,29 +178,33 @@ def test_compile_upload_verify_run_collect() -> None:
     assert rises and not model.outputs & 1
     toggles = sum(1 for (s0, v0), (s1, v1) in itertools.pairwise(log) if (v0 ^ v1) & 2)
     assert toggles >= len(res.manifest["sync"]["toggles"])
-    model.tick(1.0)  # let the servos settle after the program's last move
-    state = model.state()
-    assert all(v == 0.0 for v in state["commanded"].values())
-    # At rest a PD without integral action sags by gravity torque / proportional gain.
-    for leg, axis in enumerate("ABCDEF"):
-        ax = model.axes[axis]
-        sag = ax.load_torque / (model.params.torque_per_lsb * model.params.gain_scale * ax.kp)
-        assert abs(state["positions"][axis] + sag) <= 2, (leg, state["positions"][axis], sag)
+    # Landed: every leg rests on its stop, commanded the press past it, motors off.
+    assert _parked(model, res.manifest)
+    np.testing.assert_allclose([model.axes[a].commanded for a in "ABCDEF"], res.manifest["park"]["land_target"])
 
 
-def test_the_home_check_refuses_to_move_off_neutral() -> None:
+def test_an_unhomed_card_refuses_every_move() -> None:
     opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(),
                           resource_dir("templates"))
     res = compile_file(data_path("motions", "surge-step.csv"), opts)
+    text = res.files["surge-step.dmc"].decode("ascii")
+    # Power-up: the registers read 0 on the stops. The card's own check refuses (the host would too).
     model, c = card(servo=True)
-    upload(c, res.files["surge-step.dmc"].decode("ascii"))
-    c.send("DP 5000")  # axis A's register says 5000 counts away from neutral
+    true0 = [model.axes[a].true_counts(model.counts_per_rad) for a in "ABCDEF"]
+    upload(c, text, park=res.manifest["park"])
+    c.send("SH ABCDEF")
     c.send("XQ #RUN")
-    for _ in range(200):
-        c.poll(0.0)
-    assert "YTGEN NOT AT NEUTRAL" in bytes(c.unsolicited).decode("ascii")
-    assert model.axes["B"].commanded == 0.0 and model.outputs == 0
-    assert re.search(r"YTGEN DONE", bytes(c.unsolicited).decode("ascii")) is None
+    assert run_until(model, c, [b"YTGEN NOT HOMED", b"YTGEN DONE"], seconds=5.0) == b"YTGEN NOT HOMED"
+    assert all(model.axes[a].commanded == 0.0 for a in "ABCDEF") and model.outputs == 0
+    np.testing.assert_allclose([model.axes[a].true_counts(model.counts_per_rad) for a in "ABCDEF"], true0, atol=2)
+    # Homed, then one register redefined 5000 counts away: refused again.
+    model, c = homed_card()
+    upload(c, text, park=res.manifest["park"])
+    c.send("DP 105000")
+    c.send("SH ABCDEF")
+    c.send("XQ #RUN")
+    assert run_until(model, c, [b"YTGEN NOT HOMED", b"YTGEN DONE"], seconds=5.0) == b"YTGEN NOT HOMED"
+    assert model.axes["B"].commanded == model.axes["B"].register() and model.outputs == 0
 
 
 # -- fault injection ---------------------------------------------------------------------------
@@ -266,11 +280,9 @@ def test_run_collects_logged_arrays(tmp_path, log: str, strategy: str) -> None: 
     result = CliRunner().invoke(main, ["compile", str(data_path("motions", "surge-step.csv")), "-o", str(build),
                                        "--log", log, "--log-strategy", strategy, "--card", str(card_file)])
     assert result.exit_code == 0, result.output
-    model = build_model({"card": str(card_file)})
-    shared_models["rec"] = model
-    c = CardClient(open_port("ytsim://?id=rec", 19200), timeout=1.0)
-    upload(c, (build / "surge-step.dmc").read_text())
-    out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, timeout_s=60.0)
+    _model, c = homed_card(card=str(card_file))
+    upload(c, (build / "surge-step.dmc").read_text(), park=json.loads((build / "surge-step.manifest.json").read_text())["park"])
+    out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), timeout_s=60.0)
     assert out["status"] == "done", out["run"]
     lines = out["arrays.csv"].splitlines()
     header = lines[0].split(",")
@@ -328,26 +340,21 @@ def test_arrays_strategy_uploads_verifies_and_runs(tmp_path) -> None:  # type: i
     r = CliRunner().invoke(main, ["compile", str(data_path("motions", "surge-step.csv")), "-o", str(build),
                                   "--data", "arrays", "--card", str(card_file)])
     assert r.exit_code == 0, r.output
-    model = build_model({"card": str(card_file)})
-    shared_models["arr"] = model
-    c = CardClient(open_port("ytsim://?id=arr", 19200), timeout=1.0)
-    upload(c, (build / "surge-step.dmc").read_text())
+    park = json.loads((build / "surge-step.manifest.json").read_text())["park"]
+    model, c = homed_card(card=str(card_file))
+    upload(c, (build / "surge-step.dmc").read_text(), park=park)
     names, cols = read_contour_data(build / "surge-step.contour.csv")
     download_arrays(c, names, cols)
-    out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, timeout_s=60.0)
+    out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), timeout_s=60.0)
     assert out["status"] == "done", out["run"]
-    m = out["manifest"]
-    np.testing.assert_allclose([model.axes[a].commanded for a in "ABCDEF"], m["moves"]["neutral_counts"])
-    # Without the arrays on the card the program stops before anything moves.
-    fresh = build_model({"card": str(card_file)})
-    shared_models["arr2"] = fresh
-    c2 = CardClient(open_port("ytsim://?id=arr2", 19200), timeout=1.0)
-    upload(c2, (build / "surge-step.dmc").read_text())
+    assert _parked(model, out["manifest"])
+    # Without the arrays on the card the program stops before anything moves, and stays parked.
+    fresh, c2 = homed_card(card=str(card_file))
+    upload(c2, (build / "surge-step.dmc").read_text(), park=park)
+    c2.send("SH ABCDEF")
     c2.send("XQ #RUN")
-    for _ in range(100):
-        c2.poll(0.0)
-    assert b"YTGEN CMDERR" in c2.unsolicited
-    assert all(ax.commanded == 0.0 for ax in fresh.axes.values()) and not fresh.axes["A"].profiling
+    assert run_until(fresh, c2, [b"YTGEN PARKED"], seconds=20.0) == b"YTGEN PARKED"
+    assert b"YTGEN CMDERR" in c2.unsolicited and fresh.outputs == 0 and _parked(fresh, out["manifest"])
     # A card whose arrays were changed is refused before anything moves.
     c.send("QA[0]=999")
     with pytest.raises(CardLinkError, match="array verification failed at QA\\[0\\]"):
@@ -414,48 +421,76 @@ def _compiled(tmp_path, gains_error_limit: int | None = None):  # type: ignore[n
     return res
 
 
-def test_a_fault_during_the_run_stops_and_reports_what_the_card_says(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def _leg_speeds(model) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Leg speeds of the ground truth [m/s], per sample."""
+    from yterm_gen.platform import load_platform
+
+    true = np.array([t for _, _, t in model.truth])
+    return np.abs(np.diff(true, axis=0)) / model.dt * load_platform(default_platform_path()).encoder.metres_per_count
+
+
+def test_a_fault_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import run_program
 
-    res = _compiled(tmp_path, gains_error_limit=60)  # far below the gravity sag: trips at once
-    model, c = card(servo=True)
-    upload(c, res.files["surge-step.dmc"].decode("ascii"))
-    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, timeout_s=30.0)
-    assert out["status"] == "fault: YTGEN POSERR"
-    # The host never turns a motor off; those off here were turned off by the card's OE 1, and
-    # the record says so instead of claiming a stop it did not make.
-    off = "".join(a for a in "ABCDEF" if not model.axes[a].servo_on)
-    assert out["run"]["stop"] == ["ST: ok", "stopped", f"motors off: {off}" if off else "servo on, holding"]
-    assert not model.contour_axes
+    res = _compiled(tmp_path, gains_error_limit=600)  # above the holding sag, below the lead-in's error
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    model.truth_every = 1
+    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), timeout_s=60.0)
+    assert out["status"] == "fault: YTGEN POSERR", out["run"]
+    # The card stopped, lowered the platform and turned the motors off only on the park; the record
+    # says what the card reports, and the host sent nothing itself.
+    assert out["run"]["stop"] == ["the card reports YTGEN PARKED", "no axis moving; every leg on its park; motors off"]
+    assert _parked(model, res.manifest) and not model.contour_axes
+    assert max(np.array([t for _, _, t in model.truth]).max(axis=0) - res.manifest["park"]["park"]) > 4000  # it had lifted
 
 
-def test_ctrl_c_during_the_run_stops_under_control_with_the_servo_on(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_ctrl_c_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import run_program
 
     res = _compiled(tmp_path)
-    model, c = card(servo=True)
-    upload(c, res.files["surge-step.dmc"].decode("ascii"))
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    model.truth_every = 1
+    stop_at = []
 
     def interrupt(elapsed: float, expected: float) -> None:
         if model.outputs & 1:  # the contour is running
+            stop_at.append(model.sample)
             raise KeyboardInterrupt
 
-    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, progress=interrupt,
-                      timeout_s=30.0)
-    assert out["status"] == "interrupted" and out["run"]["stop"] == ["ST: ok", "stopped", "servo on, holding"]
-    assert all(model.axes[a].servo_on for a in "ABCDEF")  # holding, not sinking
-    assert not model.contour_axes
+    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), progress=interrupt,
+                      timeout_s=60.0)
+    assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGINT"
+    assert out["run"]["stop"] == ["ST: ok", "XQ #YSTOP,0: ok", "the card reports YTGEN PARKED",
+                                  "no axis moving; every leg on its park; motors off"]
+    assert _parked(model, res.manifest) and not model.contour_axes
+    # The way down is slow: after the stop no leg moved faster than the descent speed allows.
+    speeds = _leg_speeds(model)
+    after = [i for i, (s, _, _) in enumerate(model.truth) if s > stop_at[0] + 300]
+    assert speeds[after[0]:].max() < 1.3 * res.manifest["park"]["descent_speed_m_s"]
 
 
 def test_cancelled_confirmation_moves_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import RunError, run_program
 
     res = _compiled(tmp_path)
-    model, c = card(servo=True)
-    upload(c, res.files["surge-step.dmc"].decode("ascii"))
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
     with pytest.raises(RunError, match="cancelled"):
         run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: False)
-    assert not model.threads and model.outputs == 0
+    assert not model.threads and model.outputs == 0 and not any(model.axes[a].servo_on for a in "ABCDEF")
+
+
+def test_the_host_refuses_an_unhomed_card(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from yterm_gen.link.run import RunError, run_program
+
+    res = _compiled(tmp_path)
+    model, c = card(servo=True)
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    with pytest.raises(RunError, match="not homed"):
+        run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True)
+    assert not model.threads and not any(model.axes[a].servo_on for a in "ABCDEF")
 
 
 def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -> None:

@@ -27,9 +27,17 @@ def test_combined_sequence_over_a_pty(tmp_path: Path) -> None:
     build = tmp_path / "build"
     code, text = run("compile", "-o", str(build))
     assert code == 0, text
+    code, text = run("compile", "--homing", "-o", str(build))
+    assert code == 0 and "home.dmc" in text, text
     transport = PtyTransport(build_model({}), speed=30.0)
     thread = serve_in_thread(transport)
     try:
+        # The lab's procedure on a freshly powered card: home, then the motion.
+        code, text = run("upload", str(build / "home.dmc"), "--port", transport.device)
+        assert code == 0 and "downloaded and verified" in text, text
+        code, text = run("run", str(build / "home.manifest.json"), "--port", transport.device, "-o",
+                         str(tmp_path / "home"), "--yes")
+        assert code == 0 and "done" in text, text
         code, text = run("upload", str(build / "combined.dmc"), "--port", transport.device)
         assert code == 0 and "downloaded and verified" in text, text
         out = tmp_path / "run"

@@ -411,12 +411,16 @@ def _log_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               show_default=True, help="Where the contour data lives: inline CD lines, or arrays replayed by a loop "
               "(needs CD with array arguments, contour.array_arguments in the card profile). auto: inline if it fits.")
 @click.option("--report", is_flag=True, help="For a vehicle motion, also write the cueing report as <name>.report.html.")
+@click.option("--homing", is_flag=True, help="Compile the homing program instead of a motion (no MOTION): it "
+              "defines every leg's register on its lower stop; see docs/safety.md.")
+@click.option("--watchdog", "watchdog_s", type=click.FloatRange(0.5, 60.0), default=2.0, show_default=True,
+              help="Card watchdog [s]: without a heartbeat from the host for this long the card stops and parks.")
 def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | None, card_path: Path | None,
                 gains_path: Path | None, templates_dir: Path | None, algorithm: str, cueing_params: Path | None,
                 stroke_use: float | None,
                 segment_ms: float | None, tolerance: float, log_spec: tuple[tuple[str, ...], float],
                 log_strategy: str, sync_bits: str, sync_period: float, baud: int | None, name: str | None,
-                data_strategy: str, report: bool) -> None:
+                data_strategy: str, report: bool, homing: bool, watchdog_s: float) -> None:
     """Compile a motion into an SMC-2000 program (YTerm command file) with manifest and budget.
 
     MOTION is recognised by its columns: a vehicle motion (f_x .. w_z; cueing runs first), a pose
@@ -425,10 +429,10 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
     ends, no comments), <name>.annotated.txt (the same with comments, for review),
     <name>.manifest.json and <name>.budget.txt, all at once or not at all. Refuses with exit
     code 3 a motion beyond the platform's limits, and with exit code 4 a program that does not
-    fit the card.
+    fit the card. With --homing, writes the homing program home.dmc (see docs/safety.md).
     """
     from yterm_gen.card import default_card_path
-    from yterm_gen.compiler.build import CompileOptions, compile_file
+    from yterm_gen.compiler.build import CompileOptions, compile_file, compile_homing
     from yterm_gen.compiler.gains import default_gains_path
     from yterm_gen.compiler.plan import LogRequest
     from yterm_gen.resources import data_path, resource_dir
@@ -450,10 +454,12 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         algorithm=algorithm, cueing_params=cueing_params, stroke_use=stroke_use, segment_ms=segment_ms, tolerance_counts=tolerance,
         log=LogRequest(fields, period or 0.05, log_strategy if fields else "none"),
         bit_run=bits[0], bit_sync=bits[1], sync_period_s=sync_period, baud=baud, name=name, report=report,
-        data_strategy=data_strategy,
+        data_strategy=data_strategy, watchdog_s=watchdog_s,
     )
+    if homing and motion_file is not None:
+        raise click.UsageError("--homing compiles the homing program: give no MOTION")
     source = motion_file or data_path("motions", "combined.csv")
-    result = compile_file(source, opts)
+    result = compile_homing(opts) if homing else compile_file(source, opts)
     with staged_outputs(output) as stage:
         for fname, content in result.files.items():
             (stage / fname).write_bytes(content)
@@ -463,7 +469,8 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         click.echo(line)
     for w in result.warnings + result.card_warnings:
         click.echo(f"warning: {w}", err=True)
-    click.echo(f"-> {output}/{result.name}.dmc, .annotated.txt, .manifest.json, .budget.txt")
+    click.echo(f"-> {output}/" + ", ".join([f"{result.name}.dmc"] + [f[len(result.name):] for f in result.files
+                                                                    if f != f"{result.name}.dmc"]))
 
 
 @main.command("check")
@@ -575,12 +582,20 @@ def _port_option(func: Any) -> Any:
                         help="Serial device (/dev/ttyS0, COM3) or pyserial URL (socket://HOST:PORT, ytsim://).")(func)
 
 
-def _client(port: str, baud: int | None) -> Any:
+def _client(port: str, baud: int | None, timeout: float = 2.0) -> Any:
     from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.link.client import CardClient
 
     profile = load_card_profile(default_card_path())
-    return CardClient(port, baudrate=baud or profile["serial.baud"], rtscts=profile["serial.rtscts"]), profile
+    return CardClient(port, baudrate=baud or profile["serial.baud"], rtscts=profile["serial.rtscts"],
+                      timeout=timeout), profile
+
+
+def _timeout_option(func: Any) -> Any:
+    return click.option("--timeout", "reply_timeout", type=click.FloatRange(0.05, 60.0), default=2.0,
+                        show_default=True, help="Deadline of each reply from the card [s]; output that keeps "
+                        "coming does not extend it. After a timeout the link resynchronises before the next "
+                        "command.")(func)
 
 
 @main.command("emulate")
@@ -589,9 +604,10 @@ def _client(port: str, baud: int | None) -> Any:
 @click.option("--speed", type=click.FloatRange(0.01, 1000.0), default=1.0, show_default=True,
               help="Card seconds per wall second (1 = real time).")
 @click.option("--no-servo", is_flag=True, help="Axes follow their command exactly (no servo model).")
-@click.option("--state", type=click.Choice(["homed", "power-up"]), default="homed", show_default=True,
-              help="Start as a homing procedure leaves the card (legs at neutral, motors on), or as the card "
-                   "powers up (registers 0 wherever the legs are, motors off, legs sunk onto their lower stops).")
+@click.option("--state", type=click.Choice(["power-up", "parked"]), default="power-up", show_default=True,
+              help="Start as the card powers up (registers 0, motors off, legs sunk onto their lower stops, no "
+                   "program or variables), or parked (the same, with the registers reading what homing defines "
+                   "at the stops). Either way, run the homing program before a motion (docs/safety.md).")
 @click.option("--daq-out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="On exit, write the run's ground truth (truth.csv) and the DAQ file the lab's IMU and sync "
                    "line would have recorded (daq.lvm, per data/daq/colivri-sen.toml) into this folder.")
@@ -627,12 +643,16 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
 @main.command("upload")
 @click.argument("program", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @_port_option
+@_timeout_option
 @click.option("--pause-ms", type=click.FloatRange(0.0, 1000.0), default=0.0, show_default=True,
               help="Pause after each line (for a card without working handshake, about 10 ms).")
-def upload_cmd(program: Path, port: str, baud: int | None, pause_ms: float) -> None:
-    """Halt the card's threads and motion, download PROGRAM, and verify what the card holds.
+def upload_cmd(program: Path, port: str, baud: int | None, reply_timeout: float, pause_ms: float) -> None:
+    """Download PROGRAM with the motors off, and verify what the card holds.
 
-    Upload never starts motion. A difference between the card's listing and the file fails loudly.
+    Upload cannot cause motion: it refuses while a motor is on and the platform is off its park
+    (it turns motors off only on the park), halts the card's threads, watches the card's silence
+    during the download and stops at the first byte it answers, and compares the card's listing
+    with the file. See docs/safety.md.
     """
     from yterm_gen.link.upload import (
         companion_data,
@@ -646,7 +666,14 @@ def upload_cmd(program: Path, port: str, baud: int | None, pause_ms: float) -> N
         text = program.read_bytes().decode("ascii")
     except UnicodeDecodeError:
         raise YtgenError(f"{program}: not ASCII; the card takes ASCII programs") from None
-    client, profile = _client(port, baud)
+    manifest_path = program.with_name(program.stem + ".manifest.json")
+    axes, park = "ABCDEF", None
+    if manifest_path.exists():
+        from yterm_gen.link.run import load_manifest
+
+        doc, _, _ = load_manifest(manifest_path)
+        axes, park = "".join(doc["platform"]["card_axes"]), doc["park"]
+    client, profile = _client(port, baud, reply_timeout)
     total = len(program_lines(text))
     with client, click.progressbar(length=total, label=f"download {program.name}", file=None) as bar:
         last = [0]
@@ -655,7 +682,8 @@ def upload_cmd(program: Path, port: str, baud: int | None, pause_ms: float) -> N
             bar.update(done - last[0])
             last[0] = done
 
-        n = upload(client, text, threads=profile["program.threads"], pause_s=pause_ms / 1000.0, progress=step)
+        n = upload(client, text, threads=profile["program.threads"], pause_s=pause_ms / 1000.0, progress=step,
+                   axes=axes, park=park)
         data = companion_data(program)
         if data is not None:
             names, cols = read_contour_data(data)
@@ -670,20 +698,28 @@ def upload_cmd(program: Path, port: str, baud: int | None, pause_ms: float) -> N
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Run folder to write.")
 @click.option("--yes", is_flag=True, help="Do not ask for confirmation before the platform moves.")
-def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool) -> None:
+@_timeout_option
+@click.option("--deadline", "deadline_s", type=click.FloatRange(1.0, 86400.0), default=None,
+              help="Overall deadline of the run [s] (default: twice the expected duration plus 30 s); at it the "
+                   "host stops the card.")
+def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool, reply_timeout: float,
+            deadline_s: float | None) -> None:
     """Run the program of MANIFEST (already uploaded) and collect its logs into a run folder.
 
-    Checks that the card holds exactly that program. Asks for confirmation (a person may be on the
-    platform). Starts #RUN and writes RUN/card.log (every streamed line with a host timestamp),
-    RUN/arrays.csv (recorded arrays, if any), RUN/manifest.json and RUN/run.json. Ctrl-C or any
-    error stops motion under control (ST) with the servos on, and what the card reports afterwards is
-    recorded. Exit code 1 if the run did not complete.
+    Checks that the card holds exactly that program and, for a motion, that the card is homed and
+    the platform on its park. Asks for confirmation (a person may be on the platform). Turns the
+    servos on (SH), starts the program, renews the card's watchdog, and writes RUN/card.log
+    (every streamed line with a host timestamp), RUN/arrays.csv (recorded arrays, if any),
+    RUN/manifest.json and RUN/run.json. Ctrl-C, SIGTERM, SIGHUP, the deadline or a link error
+    take the one fault stop (ST, then the program's controlled stop and descent to the park);
+    what the card reports afterwards is recorded. Exit code 1 if the run did not complete.
     """
-    from yterm_gen.link.run import expected_duration, load_manifest, run_program
-    from yterm_gen.tables import staged_outputs
+    from yterm_gen.link.run import expected_duration, load_manifest, run_program, stop_signals
+    from yterm_gen.tables import check_output_folder, staged_outputs
 
     doc, _, _ = load_manifest(manifest)
-    client, _ = _client(port, baud)
+    check_output_folder(output)
+    client, _ = _client(port, baud, reply_timeout)
 
     def confirm() -> bool:
         return yes or click.confirm(f"Start {doc['name']} ({expected_duration(doc):.1f} s of motion) now?",
@@ -698,7 +734,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                 bar.update(target - state[0])
                 state[0] = target
 
-        result = run_program(client, manifest, confirm=confirm, progress=progress)
+        with stop_signals():
+            result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s)
     with staged_outputs(output) as stage:
         (stage / "card.log").write_text(result["card.log"])
         if result["arrays.csv"] is not None:
@@ -707,8 +744,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
         (stage / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
     if result["status"] != "done":
-        stop = "; ".join(result["run"].get("stop", [])) or "no stop was sent"
-        raise YtgenError(f"the run did not complete ({result['status']}); after the stop the card reports: {stop}")
+        stop = "; ".join(result["run"].get("stop", [])) or "no stop was needed"
+        raise YtgenError(f"the run did not complete ({result['status']}): {stop}")
 
 
 @main.command("probe")

@@ -100,10 +100,52 @@ SECTIONS: dict[str, dict[str, Field]] = {
     },
     "head": {"position": Field("length", (3,))},
     "neutral": {"position": Field("length", (3,)), "attitude": Field("angle", (3,))},
+    "park": {
+        "landing_speed": Field("speed"),
+        "landing_accel": Field("acceleration"),
+        "press": Field("length"),
+        "tolerance": Field("length"),
+        "descent_speed": Field("speed"),
+        "descent_accel": Field("acceleration"),
+        "home_torque_limit": Field("voltage"),
+    },
 }
 
 TOP_KEYS = ["schema", "name", "description", "geometry", "legs", "actuator", "motor", "amplifier",
-            "encoder", "wiring", "mass", "head", "neutral"]
+            "encoder", "wiring", "mass", "head", "neutral", "park"]
+
+
+@dataclass(frozen=True)
+class Park:
+    """The park: every leg resting on its lower stop (``legs.length_min``), motors off.
+
+    The screws back-drive, so this is where the legs end whenever their motors are off; it is
+    also the homing reference (the homing program defines the registers there). See
+    docs/safety.md.
+
+    Attributes
+    ----------
+    landing_speed_m_s, landing_accel_m_s2 : float
+        Leg speed and acceleration of the last and first millimetres, between the stops and the
+        top of the landing zone (the usable stroke's lower end).
+    press_m : float
+        How far past the stop the landing (and the homing probe) commands: a leg resting on its
+        stop lags its command by this much, which is how a program tells that it rests there.
+    tolerance_m : float
+        How far from its stop a leg may read for the platform to count as parked.
+    descent_speed_m_s, descent_accel_m_s2 : float
+        The fault stop's way down to the landing zone.
+    home_torque_limit_v : float
+        TL while homing: the probe pushes the legs onto their stops with at most this.
+    """
+
+    landing_speed_m_s: float
+    landing_accel_m_s2: float
+    press_m: float
+    tolerance_m: float
+    descent_speed_m_s: float
+    descent_accel_m_s2: float
+    home_torque_limit_v: float
 
 
 @dataclass(frozen=True)
@@ -134,6 +176,8 @@ class Platform:
         Head position in the top-platform frame [m].
     card_axes : tuple of str
         Card axis letter of legs 1 to 6.
+    park : Park
+        Where the platform rests with its motors off, and how it gets there.
     quantities : dict
         Every labelled quantity, by dotted key.
     """
@@ -157,6 +201,7 @@ class Platform:
     motor_torque_constant_n_m_a: float
     motor_rated_current_a: float
     motor_peak_current_a: float
+    park: Park
     quantities: dict[str, Quantity]
 
     def passenger(self, which: str = "nominal") -> RigidBody:
@@ -344,6 +389,20 @@ def _build(raw: dict[str, Any], s: dict[str, dict[str, Quantity]], path: Path) -
     if len(set(axes)) != 6 or not all(len(a) == 1 and a.isalpha() and a.isupper() for a in axes):
         raise ConfigError(f"{path}: key 'wiring.card_axes' must name six different axis letters, got {list(axes)}")
     body = RigidBody(_q(s, "mass.platform.mass"), _q(s, "mass.platform.com"), np.diag(_q(s, "mass.platform.inertia")))
+    _positive(path, s, [f"park.{k}" for k in SECTIONS["park"]])
+    park = Park(*(float(_q(s, f"park.{k}")) for k in SECTIONS["park"]))
+    if park.press_m >= geom.margin_m or park.tolerance_m >= geom.margin_m:
+        raise ConfigError(f"{path}: keys 'park.press' and 'park.tolerance' must be below 'legs.safety_margin' "
+                          f"({geom.margin_m * 1000:g} mm)")
+    if park.landing_speed_m_s > park.descent_speed_m_s or park.descent_speed_m_s > actuator.speed_max_m_s:
+        raise ConfigError(f"{path}: 'park.landing_speed' <= 'park.descent_speed' <= the motor's top leg speed "
+                          f"({actuator.speed_max_m_s:.3g} m/s) is required")
+    if not np.allclose(zero, geom.leg_min_m):
+        raise ConfigError(f"{path}: key 'encoder.zero_length' must be the lower stop ('legs.length_min', "
+                          f"{geom.leg_min_m:g} m), where the homing program defines the registers")
+    if np.any(np.abs(encoder.offset_counts) < 10000):
+        raise ConfigError(f"{path}: key 'encoder.offset_counts' must be distinctive (at least 10000 counts from 0): "
+                          "the registers read 0 after power-up, and a program must tell that apart from homed")
     flat = {f"{sec}.{k}": q for sec, qs in s.items() for k, q in qs.items()}
     return Platform(
         name=raw["name"],
@@ -365,5 +424,6 @@ def _build(raw: dict[str, Any], s: dict[str, dict[str, Quantity]], path: Path) -
         motor_torque_constant_n_m_a=_q(s, "motor.torque_constant"),
         motor_rated_current_a=_q(s, "motor.rated_current"),
         motor_peak_current_a=_q(s, "motor.peak_current"),
+        park=park,
         quantities=flat,
     )

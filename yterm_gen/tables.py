@@ -283,6 +283,29 @@ def atomic_write(path: Path, content: str | bytes) -> None:
         raise
 
 
+def check_output_folder(out_dir: Path) -> None:
+    """Refuse, before any work, an output folder that cannot be made or written.
+
+    ``out_dir`` must be a folder or not exist yet; its nearest existing ancestor must be a
+    writable folder.
+    """
+    import os
+
+    from yterm_gen.errors import InputError
+
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"{out_dir}: exists and is not a folder; give an output folder")
+    probe = out_dir
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(f"{out_dir}: {probe} is a file, so the output folder cannot be made there")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{out_dir}: {probe} is not writable")
+
+
 @contextlib.contextmanager
 def staged_outputs(out_dir: Path) -> Iterator[Path]:
     """Stage several output files in a temporary folder and move them into place on success.
@@ -300,6 +323,7 @@ def staged_outputs(out_dir: Path) -> Iterator[Path]:
     stage : Path
         Temporary folder on the same file system to write the outputs into.
     """
+    check_output_folder(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:

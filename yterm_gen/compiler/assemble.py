@@ -14,7 +14,7 @@ from pathlib import Path
 
 from yterm_gen.errors import ConfigError
 
-TEMPLATE_FILES = ("main.dmc", "setup.dmc", "handlers.dmc", "log_stream.dmc", "log_arrays.dmc")
+TEMPLATE_FILES = ("main.dmc", "setup.dmc", "handlers.dmc", "log_stream.dmc", "log_arrays.dmc", "home.dmc")
 _PLACE = re.compile(r"\{\{([a-z_]+)\}\}")
 
 

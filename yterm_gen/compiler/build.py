@@ -29,6 +29,7 @@ from yterm_gen.compiler.assemble import (
 )
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
+from yterm_gen.compiler.park import park_counts, park_manifest, park_values
 from yterm_gen.compiler.plan import (
     FIELDS,
     TIME_FORMAT,
@@ -72,7 +73,7 @@ class CompileOptions:
     sync_period_s: float = 0.5
     baud: int | None = None
     name: str | None = None
-    home_tolerance_counts: int = 2000
+    watchdog_s: float = 2.0
     lead_speed_fraction: float = 0.1
     lead_accel_m_s2: float = 0.5
     report: bool = False
@@ -245,7 +246,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 
     # Feeder timing sets the shortest usable segment.
     ct = profile["timing.command_time"]
-    threads_active = 1 if opts.log.strategy == "none" or not opts.log.fields else 2
+    # Thread 0 feeds the contour; the logger (thread 1) and the card watchdog share the interpreter.
+    threads_active = (1 if opts.log.strategy == "none" or not opts.log.fields else 2) + 1
     # Inline: CD, WC and at most a DT change and a sync toggle per segment; the array loop adds the
     # counter and the jump (DT, CD, WC, OB, YN=YN+1, JP).
     feeder_cmds = 6 if opts.data_strategy == "arrays" else 4
@@ -271,7 +273,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 
     neutral = np.rint(platform.encoder.to_counts(leg_lengths(g.home_pose, g))).astype(np.int64)[0]
     first = seg.targets[0]
-    lead = _lead_move(first - neutral, platform, opts, profile)
+    lead = _lead_move(first - np.asarray(park_counts(platform)["zone_top"], dtype=np.int64), platform, opts, profile)
     contour_s = float(seg.boundaries[-1] * sp)
     log = plan_logging(opts.log, list(platform.card_axes), contour_s + 2.0 * lead["time_s"] + 2.0, profile)
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
@@ -353,6 +355,38 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
                       f"depend on that are not measured on this card: {', '.join(assumed)}; settle them with ytgen "
                       "commission (docs/commissioning.md) and compile with --card")] if assumed else []
     return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings, card_warnings)
+
+
+def compile_homing(opts: CompileOptions) -> Compiled:
+    """The homing program for the platform, card and gains of ``opts`` (see docs/safety.md).
+
+    Returns
+    -------
+    compiled : Compiled
+        ``<name>.dmc`` (name ``home`` unless ``opts.name``), its annotated twin and its manifest.
+    """
+    from yterm_gen.compiler.park import homing_files, homing_program
+
+    platform = load_platform(opts.platform_path)
+    profile = load_card_profile(opts.card_path)
+    gains = load_gains(opts.gains_path)
+    templates = load_templates(opts.templates_dir)
+    name = opts.name or "home"
+    tl, _ = torque_limit(platform, profile)
+    text, lines, version = homing_program(templates, platform, profile, gains, tl, opts.watchdog_s,
+                                          str(opts.templates_dir / "home.dmc"))
+    findings = lint(text, profile)
+    if findings:
+        shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
+        raise FitError(f"the homing program does not pass the card check ({len(findings)} findings): {shown}")
+    files = homing_files(name, text, lines, version, platform, profile, gains, tl, opts.watchdog_s)
+    park = platform.park
+    summary = [f"compiled the homing program -> {name}.dmc",
+               (f"  {len(lines)} lines; probe {park.press_m * 1000:g} mm onto the lower stops at "
+               f"{park.landing_speed_m_s * 1000:g} mm/s, TL {min(tl, park.home_torque_limit_v):g} V; "
+               f"registers defined as {platform.encoder.offset_counts.tolist()[0]} counts there")]
+    manifest = json.loads(files[f"{name}.manifest.json"])
+    return Compiled(name, files, summary, manifest)
 
 
 def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,
@@ -494,21 +528,6 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     def per(vals: list[Any]) -> str:
         return _per_axis(platform, profile, [fmt_number(v) for v in vals])
 
-    enc = platform.encoder
-    g = platform.geometry
-    soft = g.margin_m / 2.0
-    c_hi = enc.to_counts(np.full((1, 6), g.leg_max_m - soft))[0]
-    c_lo = enc.to_counts(np.full((1, 6), g.leg_min_m + soft))[0]
-    fl = np.floor(np.maximum(c_hi, c_lo)).astype(np.int64)
-    bl = np.ceil(np.minimum(c_hi, c_lo)).astype(np.int64)
-    tol = opts.home_tolerance_counts
-    checks = []
-    for leg, axis in enumerate(platform.card_axes):
-        n = int(neutral[leg])
-        arg = f"_TP{axis}" if n == 0 else (f"_TP{axis}-{n}" if n > 0 else f"_TP{axis}+{-n}")
-        checks.append(f"JP #NOHOME,@ABS[{arg}]>{tol}")
-    home_check = pack(checks, profile["program.line_chars"])
-
     contour: list[str] = []
     toggles = {i: s for i, _, s in sync.toggles}
     current = None
@@ -522,7 +541,8 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         if i in toggles:
             contour.append(("SB " if toggles[i] else "CB ") + str(sync.bit_sync))
     contour_lines = pack(contour, profile["program.line_chars"])
-    back = _lead_move(seg.targets[-1] - neutral, platform, opts, profile)
+    zone = np.asarray(park_counts(platform)["zone_top"], dtype=np.int64)
+    back = _lead_move(seg.targets[-1] - zone, platform, opts, profile)
     if contour_lines:
         contour_lines[0] = Line(contour_lines[0].code, f"{seg.count} segments ({'fixed' if opts.segment_ms else 'adaptive'}), "
                                 f"{contour_s:.3f} s; the sync bit toggles at {len(sync.toggles)} boundaries")
@@ -563,24 +583,21 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         log_start = pack([*dims, "RA " + ",".join(f"{nm}[]" for nm in log.arrays), "RD " + ",".join(srcs),
                           f"RC {exp},{log.samples}"], profile["program.line_chars"])
         log_stop = [Line("RC 0", "stop recording")]
-    return {
+    values = park_values(platform, profile, gains, tl, opts.watchdog_s)
+    values.update({
         "name": name, "platform": platform.name, "duration": f"{contour_s:.3f}", "axes": axes,
-        "home_check": home_check, "home_tol": str(tol),
         "lead_speed": per(lead["speed"]), "lead_accel": per(lead["accel"]),
         "lead_speed_back": per(back["speed"]),
         "lead_accel_back": per(back["accel"]),
-        "first_point": per(first.tolist()), "neutral": per(neutral.tolist()),
+        "first_point": per(first.tolist()),
         "bit_run": str(sync.bit_run), "bit_sync": str(sync.bit_sync),
         "contour": contour_lines, "zeros": per([0] * 6),
         "exit_wait": str(_exit_wait_samples(seg, profile)),
-        "moving": "|".join(f"_BG{a}" for a in axes_used),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
-        "kp": per([gains.kp] * 6), "kd": per([gains.kd] * 6), "ki": per([gains.ki] * 6),
-        "gain_note": f"{gains.path.name}: {gains.description}",
-        "tl": per([tl] * 6), "er": per([gains.error_limit_counts] * 6), "oe": per([1] * 6),
-        "fl": per(fl.tolist()), "bl": per(bl.tolist()), "version": "0", "data_check": [],
-    }
+        "version": "0", "data_check": [],
+    })
+    return values
 
 
 def _exit_wait_samples(seg: Segmentation, profile: CardProfile) -> int:
@@ -716,6 +733,8 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
             "boundary_counts": seg.targets.tolist(),
         },
         "moves": {"neutral_counts": neutral.tolist(), "first_counts": seg.targets[0].tolist(), "lead": lead},
+        "park": park_manifest(platform, opts.watchdog_s),
+        "kind": "motion", "start_label": "#RUN", "end_message": "YTGEN DONE",
         "logging": {"strategy": log.strategy, "fields": list(log.fields), "period_s": log.period_s,
                     "columns": log.columns, "samples": log.samples, "arrays": log.arrays,
                     "line_format": ("L TIME " + " ".join(log.columns[1:])) if log.strategy == "stream" else None,

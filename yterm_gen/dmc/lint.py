@@ -206,6 +206,10 @@ def _int_literal(text: str) -> int | None:
 def _command(L: _Lint, s: Statement, labels: dict[str, int]) -> None:
     p = L.p
     shape = COMMANDS.get(s.name)
+    if s.name in ("BP", "BV", "BN"):
+        L.add(s.line, "error", "burn", f"{s.name} inside a program: burning writes the card's flash (a burned "
+              "program or variable would survive power-up and could fake the homed state)")
+        return
     if shape is None or not command_known(s):
         word = re.match(r"[A-Z]+", s.text)
         if word and word.group(0) in ("IF", "ENDIF", "ELSE", "WHILE", "ENDWHILE", "DO", "LOOP"):
@@ -218,6 +222,11 @@ def _command(L: _Lint, s: Statement, labels: dict[str, int]) -> None:
     if s.name == "DL":
         L.add(s.line, "error", "dl-in-program", "DL inside a program: the card would take what follows as a new "
               "download")
+        return
+    if s.name == "SH":
+        L.add(s.line, "error", "sh-in-program", "SH inside a program: after a broken download its lines run as "
+              "commands, and an SH among them would turn the servos on; the host sends SH after verifying the "
+              "upload (docs/safety.md)")
         return
     args = s.split_args()
     axes = p["servo.axes"]

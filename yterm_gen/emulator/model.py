@@ -135,6 +135,12 @@ class CardModel(Interpreter):
                 ax.sim.angle = ax.true_fixed / self.counts_per_rad  # type: ignore[union-attr,operator]
                 ax.offset = float(ax.sim.counts)  # type: ignore[union-attr]
 
+    def define_registers(self, values: dict[str, float]) -> None:
+        """Make the registers of these axes read these values where the legs stand (what ``DP`` does)."""
+        for a, v in values.items():
+            self.axes[a].define(v, self.counts_per_rad)
+            self.axes[a].target = self.axes[a].commanded
+
     def servo_here(self, letters: str | tuple[str, ...]) -> None:
         """Switch the motors of these axes on where they stand (what ``SH`` does, without a reply)."""
         self._execute(parse_statement("SH " + "".join(letters), 0), None)
@@ -305,8 +311,12 @@ class CardModel(Interpreter):
         return ax.commanded + ax.offset if ax.servo_on and not ax.fault else self._true_counts(ax)
 
     def _true_counts(self, ax: Axis) -> float:
-        """The leg's true (unquantised) position in counts (ground truth), register zero removed."""
-        return ax.true_counts(self.counts_per_rad) - ax.offset
+        """The leg's true (unquantised) position in the platform file's counts (ground truth).
+
+        Homing makes the registers read these counts; before it, or after a false homing, they
+        differ by whatever the registers were defined as.
+        """
+        return ax.true_counts(self.counts_per_rad)
 
     def _run_threads(self) -> None:
         budget = max(1, round(self.dt / self.profile["timing.command_time"]))

@@ -5,8 +5,9 @@ and platform. Each read advances the card's clock by the time the bytes would ta
 (and the read timeout when nothing is waiting), so tests run faster than real time with the same
 timing relations as a real serial line.
 
-Options (query string): ``card=PATH`` (another card profile), ``servo=0`` (no servo model),
-``load=0`` (no platform loads), ``state=homed|power-up`` (see :func:`build_model`),
+Options (query string): ``card=PATH`` (another card profile), ``platform=PATH`` (another
+platform file: geometry, encoder, stops and loads), ``servo=0`` (no servo model),
+``load=0`` (no platform loads), ``state=power-up|parked`` (see :func:`build_model`),
 ``mass=KG``, ``load_ms=N``, ``id=NAME`` (a model placed in :data:`shared_models`), and fault
 injection for tests, deterministic with ``seed=N``:
 
@@ -38,11 +39,15 @@ def build_model(options: dict[str, str], profile: CardProfile | None = None) -> 
     Options: ``card`` (profile path), ``servo`` (``0``: axes follow their command exactly),
     ``load`` (``0``: no platform loads), ``mass`` [kg], ``load_ms``, and ``state``:
 
-    * ``homed`` (default): as a homing procedure leaves the card: every leg at neutral, its
-      register defined there, its motor on and holding;
-    * ``power-up``: as the card comes up: registers at 0 wherever the legs are, variables and
-      program cleared, motors off; the legs, back-driven by the platform's weight, rest on their
-      lower stops.
+    * ``power-up`` (default): as the card comes up: registers at 0 wherever the legs are,
+      variables and program cleared, motors off; the legs, back-driven by the platform's weight,
+      rest on their lower stops;
+    * ``parked``: the same, except that the registers read what the platform file says homing
+      defines at the stops (``encoder.offset_counts``), as after a homing and a power cycle that
+      kept the registers: still no program and no variables, so no homed flag.
+
+    The emulator knows nothing of ytgen's programs: a homed card is one that ran the homing
+    program (tests do that through the link, as the lab does).
 
     ``profile`` (a :class:`CardProfile`) overrides ``card``: the card this emulator is, for tests
     that give it facts other than the bundled profile's.
@@ -57,23 +62,23 @@ def build_model(options: dict[str, str], profile: CardProfile | None = None) -> 
 
     if profile is None:
         profile = load_card_profile(Path(options["card"]) if "card" in options else default_card_path())
-    plat = load_platform(default_platform_path())
+    plat = load_platform(Path(options["platform"]) if "platform" in options else default_platform_path())
     servo = options.get("servo", "1") != "0"
     mass = float(options.get("mass", 45.0))
     period = int(options.get("load_ms", 50))
-    state = options.get("state", "homed")
-    if state not in ("homed", "power-up"):
-        raise serial.SerialException(f"state={state}: expected homed or power-up")
+    state = options.get("state", "power-up")
+    if state not in ("parked", "power-up"):
+        raise serial.SerialException(f"state={state}: expected power-up or parked")
     load = (PlatformLoad(plat, period_samples=period, dt_s=profile["servo.sample_period"], equivalent_mass_kg=mass)
             if servo and options.get("load", "1") != "0" else None)
     g = plat.geometry
     ends = plat.encoder.to_counts(np.array([[g.leg_min_m] * 6, [g.leg_max_m] * 6]))
     stops = [(float(min(lo, hi)), float(max(lo, hi))) for lo, hi in zip(ends[0], ends[1], strict=True)]
-    start = [float(v) for v in ends[0]] if state == "power-up" else [0.0] * 6
+    start = [float(v) for v in ends[0]]
     model = CardModel(profile, axis_parameters(plat, profile) if servo else None, load_mass_kg=mass,
                       load_model=load, leg_axes=plat.card_axes, start_counts=start, stops_counts=stops)
-    if state == "homed":
-        model.servo_here(plat.card_axes)
+    if state == "parked":
+        model.define_registers(dict(zip(plat.card_axes, start, strict=True)))
     return model
 
 

@@ -86,6 +86,8 @@ class CardClient:
         self.unsolicited = bytearray()
         self.on_unsolicited: Callable[[bytes], None] | None = None
         self._pending = bytearray()
+        self._stale = False   # a reply timed out: resynchronise before the next command
+        self._token = 0
 
     def close(self) -> None:
         """Close the port."""
@@ -108,25 +110,31 @@ class CardClient:
             raise CardLinkError(f"write failed: {exc}") from None
 
     def _read_byte(self, deadline: float) -> int | None:
+        """The next reply byte, or None once ``deadline`` has passed, however much the card sends.
+
+        Bytes already read are handed out first; no new read starts after the deadline.
+        """
         while True:
             if self._pending:
                 b = self._pending.pop(0)
-            else:
-                try:
-                    chunk = self._io.read(max(1, self._io.in_waiting))
-                except serial.SerialException as exc:
-                    raise CardLinkError(f"read failed: {exc}") from None
-                if chunk:
-                    log.debug("RX %r", chunk)
-                    self._pending.extend(chunk)
+                if b & 0x80:
+                    self._unsolicited(bytes([b & 0x7F]))
                     continue
-                if time.monotonic() > deadline:
-                    return None
-                continue
-            if b & 0x80:
-                self._unsolicited(bytes([b & 0x7F]))
-                continue
-            return b
+                return b
+            if time.monotonic() > deadline:
+                return None
+            self._fill(blocking=True)
+
+    def _fill(self, blocking: bool = False) -> None:
+        """Move what the port has into the pending bytes (one read; ``blocking`` waits up to its timeout)."""
+        try:
+            n = self._io.in_waiting
+            chunk = self._io.read(max(1, n)) if (n or blocking) else b""
+        except serial.SerialException as exc:
+            raise CardLinkError(f"read failed: {exc}") from None
+        if chunk:
+            log.debug("RX %r", chunk)
+            self._pending.extend(chunk)
 
     def _unsolicited(self, data: bytes) -> None:
         self.unsolicited.extend(data)
@@ -141,11 +149,16 @@ class CardClient:
         to :attr:`unsolicited` either way: nothing the card sends is dropped.
         """
         deadline = time.monotonic() + seconds
+        self._fill(blocking=True)
         while True:
             b = self._read_byte(deadline)
             if b is None:
                 return
             self._unsolicited(bytes([b]))
+
+    def _ready(self) -> None:
+        if self._stale:
+            self.resync()
 
     def drain(self, quiet_reads: int = 4, max_reads: int = 200) -> bytes:
         """Read until the line has been quiet for ``quiet_reads`` consecutive reads; return what came.
@@ -175,16 +188,67 @@ class CardClient:
                     break
         return bytes(got)
 
-    def _reply(self, command: str, expected: int, strip: bool = True) -> list[str]:
-        """Collect ``expected`` acknowledgements; return the data lines before them."""
+    def stray(self) -> bytes:
+        """Reply bytes already waiting, without blocking (program output goes to :attr:`unsolicited`)."""
+        self._fill()
+        got = bytearray()
+        for b in self._pending:
+            if b & 0x80:
+                self._unsolicited(bytes([b & 0x7F]))
+            else:
+                got.append(b)
+        self._pending.clear()
+        return bytes(got)
+
+    def resync(self) -> None:
+        """After a timeout: drain the line, then send a no-op query and read up to its unique answer.
+
+        Whatever the card still owed the command that timed out is dropped, so the next command
+        reads its own reply, never a stale one.
+        """
+        self._stale = False
+        self.drain()
+        self._token = (self._token % 9000) + 1
+        token = 1000 + self._token
+        self.write(f"MG {token}\r".encode("ascii"))
         deadline = time.monotonic() + self.timeout
+        line = bytearray()
+        while True:
+            b = self._read_byte(deadline)
+            if b is None:
+                self._stale = True
+                raise CardLinkError(f"the card did not answer a resynchronising MG {token} within {self.timeout:g} s")
+            if b == ord("\n"):
+                text = line.decode("ascii", "replace").strip()
+                line.clear()
+                try:
+                    if float(text) == token:
+                        break
+                except ValueError:
+                    continue
+            else:
+                line.append(b)
+        b = self._read_byte(deadline)
+        if b != ord(":"):
+            self._stale = True
+            raise CardLinkError(f"no acknowledgement after the resynchronising MG {token}")
+
+    def _reply(self, command: str, expected: int, strip: bool = True, overall_s: float | None = None) -> list[str]:
+        """Collect ``expected`` acknowledgements; return the data lines before them.
+
+        ``overall_s`` (default the client's timeout) bounds the whole reply: a card that keeps
+        sending cannot hold the host past it. A timeout marks the link for resynchronisation.
+        """
+        limit = self.timeout if overall_s is None else overall_s
+        deadline = time.monotonic() + limit
         lines: list[str] = []
         current = bytearray()
         acks = 0
         while acks < expected:
             b = self._read_byte(deadline)
             if b is None:
-                raise CardLinkError(f"no reply to {command!r} within {self.timeout:g} s")
+                self._stale = True
+                raise CardLinkError(f"no reply to {command!r} within {limit:g} s")
             if not current and b == ord(":"):
                 acks += 1
                 continue
@@ -199,13 +263,15 @@ class CardClient:
         return lines
 
     # -- commands -------------------------------------------------------------------------------
-    def send(self, command: str) -> list[str]:
+    def send(self, command: str, overall_s: float | None = None) -> list[str]:
         """Send one command line (statements separated by ``;``); return its data lines.
 
         Parameters
         ----------
         command : str
             The line, without terminator.
+        overall_s : float, optional
+            Deadline of the whole reply (long listings); the client's timeout by default.
 
         Returns
         -------
@@ -213,15 +279,17 @@ class CardClient:
             Data lines the card sent before its acknowledgements (stripped).
         """
         expected = _count_statements(command)
+        self._ready()
         self.write(command.encode("ascii") + b"\r")
         try:
-            return self._reply(command, expected)
+            return self._reply(command, expected, overall_s=overall_s)
         except _Refused:
             code, text = self.tell_code()
             raise CardCommandError(command, code, text) from None
 
     def send_raw(self, command: str) -> list[str]:
         """As :meth:`send`, with the data lines as the card printed them (leading blanks kept)."""
+        self._ready()
         self.write(command.encode("ascii") + b"\r")
         try:
             return self._reply(command, _count_statements(command), strip=False)

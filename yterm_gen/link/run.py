@@ -1,28 +1,89 @@
 """Running a compiled program on the card and collecting what it logs.
 
 The card must hold exactly the manifest's program (the file's hash matches the manifest and the
-card's listing matches the file). Then ``XQ #RUN`` starts it. Every streamed line is kept with a
-host timestamp. The run ends on ``YTGEN DONE``, on a fault message, or at a deadline. Ctrl-C or
-any error stops motion under control with the servos on (``ST``), and the record says what the card
-reports afterwards. After the run, the
-logging arrays (if the program logged to arrays) are uploaded with ``QU``.
+card's listing matches the file), and for a motion the card must be homed and parked (the homed
+flag and every register at its park). Then the host turns the servos on (``SH``: the programs
+never do, docs/safety.md) and starts the program. Every streamed line is kept with a host
+timestamp, and a heartbeat renews the card's watchdog. The run ends on the program's end message,
+on a fault (the card stops and parks by itself), or at a deadline. Ctrl-C, SIGTERM, SIGHUP, a
+deadline or a link error take the one stop of every fault path: ``ST``, then ``XQ #YSTOP,0``, the
+program's own controlled stop and descent to the park. The record says what the card reports
+afterwards, never what was tried. After the run, the logging arrays (if the program logged to
+arrays) are uploaded with ``QU``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from yterm_gen.errors import InputError, YtgenError
-from yterm_gen.link.client import CardClient, CardLinkError
+from yterm_gen.link.client import CardClient
 from yterm_gen.link.upload import program_lines, verify
 
-FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN NOT AT NEUTRAL", "YTGEN NO CONTOUR DATA")
+#: What the card prints when it detects a fault; its own stop follows.
+FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG", "YTGEN HOME FAILED")
+#: Refusals before anything moved.
+REFUSALS = ("YTGEN NOT HOMED", "YTGEN NO SERVO", "YTGEN NO CONTOUR DATA")
+#: How the card's stop ends: parked (motors off on the stops), holding (servos on), or nothing held.
+STOP_MESSAGES = ("YTGEN PARKED", "YTGEN HOLDING", "YTGEN MOTORS OFF")
+#: Heartbeat period: well inside the shortest watchdog the compiler allows (0.5 s).
+HEARTBEAT_S = 0.2
+
+
+class Interrupted(KeyboardInterrupt):
+    """A signal asked the run to stop (SIGINT arrives as a plain KeyboardInterrupt)."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.name = name
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[None]:
+    """SIGTERM and SIGHUP stop the run like Ctrl-C (main thread only; elsewhere a no-op)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: object) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+@contextlib.contextmanager
+def _shielded(record: dict[str, Any]) -> Iterator[None]:
+    """While the host stops the card, further signals are noted, never obeyed halfway."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def note(signum: int, _frame: object) -> None:
+        record.setdefault("signals_during_stop", []).append(signal.Signals(signum).name)
+
+    old = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 class RunError(YtgenError):
@@ -84,40 +145,105 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     return manifest, program, data.decode("ascii")
 
 
-def emergency_stop(client: CardClient, axes: str) -> list[str]:
-    """Stop motion under control and leave the servos on; report what the card says afterwards.
+def _axes(manifest: dict[str, Any]) -> str:
+    return "".join(manifest["platform"]["card_axes"])
 
-    ``ST`` decelerates every axis at its DC and ends contour mode; the motors stay on and hold, since
-    the ball screws back-drive and a motor turned off lets its leg sink under the platform. The
-    report says what the card reports after the stop (motion flags, motors that are off), not
-    what was attempted. ``axes`` are the legs' card axes (the manifest's).
+
+def card_state(client: CardClient, manifest: dict[str, Any]) -> dict[str, Any]:
+    """Motion flags, motors and registers as the card reports them, against the manifest's park."""
+    axes = _axes(manifest)
+    park = manifest["park"]
+    moving = [a for a in axes if client.query_number(f"MG _BG{a}") != 0]
+    off = [a for a in axes if client.query_number(f"MG _MO{a}") != 0]
+    pos = [int(client.query_number(f"MG _TP{a}")) for a in axes]
+    away = [f"{a} {p - q:+d}" for a, p, q in zip(axes, pos, park["park"], strict=True)
+            if abs(p - q) > park["tolerance_counts"]]
+    return {"moving": "".join(moving), "motors_off": "".join(off), "positions": pos, "parked": not away,
+            "away_from_park": away}
+
+
+def describe_state(state: dict[str, Any], axes: str) -> str:
+    """One line of what the card reports."""
+    parts = [("moving: " + state["moving"]) if state["moving"] else "no axis moving"]
+    if state["parked"]:
+        parts.append("every leg on its park")
+    else:
+        parts.append("off the park (counts from it): " + ", ".join(state["away_from_park"]))
+    off = state["motors_off"]
+    parts.append("motors off" if off == axes else (f"motors off: {off}" if off else "servos on, holding"))
+    return "; ".join(parts)
+
+
+def host_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture, record: dict[str, Any],
+              clock: Callable[[], float] = time.monotonic) -> list[str]:
+    """The host's side of the one fault reaction: ``ST``, then the program's stop (``XQ #YSTOP,0``).
+
+    The card stops every axis at its DC with the servos on, lowers the platform to the park and
+    turns the motors off there (or holds, servos on, where it cannot). This waits for the card's
+    end of the stop, then reads the card's state. Returns what happened, as the card reports it.
     """
-    said = []
-    try:
-        client.send("ST")
-        said.append("ST: ok")
-    except YtgenError as exc:
-        said.append(f"ST: {exc}")
-        return said
-    try:
-        moving = 1.0
-        for _ in range(50):
-            moving = client.query_number("MG " + "|".join(f"_BG{a}" for a in axes))
-            if moving == 0:
-                break
-            client.poll(0.05)
-        said.append("stopped" if moving == 0 else "still moving after 2.5 s")
-        off = [a for a in axes if client.query_number(f"MG _MO{a}") != 0]
-        said.append(f"motors off: {''.join(off)}" if off else "servo on, holding")
-    except YtgenError as exc:
-        said.append(f"state after the stop unknown: {exc}")
+    said: list[str] = []
+    axes = _axes(manifest)
+    with _shielded(record):
+        try:
+            client.send(f"ST {axes}")
+            said.append("ST: ok")
+            client.send("YSTN=0;XQ #YSTOP,0")
+            said.append("XQ #YSTOP,0: ok")
+        except YtgenError as exc:
+            said.append(f"the stop could not be sent ({exc}); the card's watchdog stops and parks the platform "
+                        f"within {manifest['park']['watchdog_s']:g} s of the last heartbeat if its program runs")
+            return said
+        said.append(_await_stop(client, manifest, capture, clock))
+        try:
+            said.append(describe_state(card_state(client, manifest), axes))
+        except YtgenError as exc:
+            said.append(f"state after the stop unknown: {exc}")
     return said
 
 
+def _await_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture,
+                clock: Callable[[], float]) -> str:
+    """Read until the card reports the end of its stop, or its deadline passes."""
+    deadline = clock() + manifest["park"]["stop_s"] + 10.0
+    seen = len(capture.lines)
+    while clock() < deadline:
+        try:
+            client.poll(0.0)
+        except YtgenError as exc:
+            return f"the link failed while the card stopped ({exc})"
+        for _, line in capture.lines[seen:]:
+            for m in STOP_MESSAGES:
+                if m in line:
+                    return f"the card reports {m}"
+    return f"the card reported no end of its stop within {manifest['park']['stop_s'] + 10.0:.0f} s"
+
+
 def expected_duration(manifest: dict[str, Any]) -> float:
-    """Contour time plus the lead-in and the return [s]."""
+    """Motion time: lift, lead-in, contour, return and landing [s]; the probe for homing."""
+    if manifest.get("kind") == "homing":
+        return float(manifest["expected_s"])
     contour = manifest["contour"]["end_sample"] * manifest["card_profile"]["sample_period_s"]
-    return float(contour + 2.0 * manifest["moves"]["lead"]["time_s"])
+    return float(contour + 2.0 * manifest["moves"]["lead"]["time_s"] + 2.0 * manifest["park"]["landing_s"])
+
+
+def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
+    """Refuse a motion unless the card is homed for this platform and every leg is on its park."""
+    park = manifest["park"]
+    try:
+        flag = client.query_number(f"MG {park['flag']}")
+    except YtgenError:
+        raise RunError("the card is not homed (it holds no homed flag: powered up since homing?); run the homing "
+                       "program first (docs/safety.md); nothing moved") from None
+    if round(flag) != park["home_key"]:
+        raise RunError(f"the card is not homed for this platform (homed flag {flag:g}, this program needs "
+                       f"{park['home_key']}); run the homing program compiled for it; nothing moved")
+    state = card_state(client, manifest)
+    if not state["parked"]:
+        raise RunError("the platform is not on its park (counts from it: " + ", ".join(state["away_from_park"])
+                       + "); run the homing program again or park it; nothing moved")
+    if state["moving"]:
+        raise RunError(f"axes {state['moving']} report motion; nothing was started")
 
 
 def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[], bool],
@@ -130,15 +256,16 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     client : CardClient
         Open link.
     manifest_path : Path
-        The compiled program's manifest.
+        The compiled program's manifest (a motion or the homing program).
     confirm : callable
         Asked once before anything moves; False cancels.
     progress : callable, optional
         Called with (elapsed, expected) seconds while the run goes on.
     timeout_s : float, optional
-        Deadline; twice the expected duration plus 30 s by default.
+        Overall deadline [s], which no amount of output from the card defeats; twice the expected
+        duration plus 30 s by default.
     clock : callable
-        Time source for the deadline.
+        Time source for the deadlines.
 
     Returns
     -------
@@ -146,9 +273,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         ``card.log`` text, arrays CSV text (or None), the manifest and the run record.
     """
     manifest, _, text = load_manifest(manifest_path)
+    homing = manifest.get("kind") == "homing"
     lines = program_lines(text)
     verify(client, lines)
-    data = manifest["contour"].get("data", {})
+    data = manifest.get("contour", {}).get("data", {})
     if data.get("strategy") == "arrays":
         from yterm_gen.link.upload import read_contour_data, verify_arrays
 
@@ -156,53 +284,73 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         if hashlib.sha256(data_path.read_bytes()).hexdigest() != data["sha256"]:
             raise InputError(f"{data_path}: does not match its manifest (sha256 differs)")
         verify_arrays(client, *read_contour_data(data_path))
+    if not homing:
+        check_homed(client, manifest)
     if not confirm():
         raise RunError("cancelled before start; nothing moved")
     capture = LogCapture()
-    axes = "".join(manifest["platform"]["card_axes"])
+    axes = _axes(manifest)
     client.on_unsolicited = capture.feed
     expected = expected_duration(manifest)
     deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
     record: dict[str, Any] = {"schema": "ytgen-run/1", "manifest": manifest_path.name,
                               "program_sha256": manifest["program"]["sha256"], "expected_s": expected,
                               "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "errors": []}
+    heartbeat = f"YHB={manifest['park']['heartbeat']}"
+    end_message = manifest["end_message"]
     t_start = clock()
     status = "running"
     try:
-        client.send("XQ #RUN")
-        while True:
-            client.poll(0.02)
-            joined = "\n".join(line for _, line in capture.lines[-5:])
-            if "YTGEN DONE" in joined:
-                status = "done"
-                break
-            fault = next((m for m in FAULT_MESSAGES if m in joined), None)
-            if fault:
-                status = f"fault: {fault}"
-                record["errors"].append(fault)
-                record["stop"] = emergency_stop(client, axes)
-                break
-            if clock() > deadline:
-                status = "timeout"
-                record["stop"] = emergency_stop(client, axes)
-                break
-            if progress is not None:
-                progress(clock() - t_start, expected)
-    except KeyboardInterrupt:
-        record["stop"] = emergency_stop(client, axes)
-        status = "interrupted"
-    except (CardLinkError, YtgenError) as exc:
-        record["errors"].append(str(exc))
-        record["stop"] = emergency_stop(client, axes)
-        status = "link error"
+        try:
+            for command in manifest.get("before_servo", []):
+                client.send(command)
+            client.send(f"SH {axes}")
+            client.send(heartbeat + f";XQ {manifest['start_label']}")
+            beat = clock()
+            while True:
+                client.poll(0.0)  # one read: at most the port's timeout
+                joined = "\n".join(line for _, line in capture.lines[-6:])
+                if end_message in joined:
+                    status = "done"
+                    break
+                refusal = next((m for m in REFUSALS if m in joined), None)
+                if refusal:
+                    status = f"refused: {refusal}"
+                    record["stop"] = [describe_state(card_state(client, manifest), axes)]
+                    break
+                fault = next((m for m in FAULT_MESSAGES if m in joined), None)
+                if fault:
+                    status = f"fault: {fault}"
+                    record["errors"].append(fault)
+                    with _shielded(record):
+                        record["stop"] = [_await_stop(client, manifest, capture, clock),
+                                          describe_state(card_state(client, manifest), axes)]
+                    break
+                if clock() > deadline:
+                    status = "timeout"
+                    record["stop"] = host_stop(client, manifest, capture, record, clock)
+                    break
+                if clock() - beat >= HEARTBEAT_S:
+                    client.send(heartbeat)
+                    beat = clock()
+                if progress is not None:
+                    progress(clock() - t_start, expected)
+        except KeyboardInterrupt as exc:
+            record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
+            status = "interrupted"
+            record["stop"] = host_stop(client, manifest, capture, record, clock)
+        except YtgenError as exc:
+            record["errors"].append(str(exc))
+            status = "link error"
+            record["stop"] = host_stop(client, manifest, capture, record, clock)
     finally:
         client.on_unsolicited = None
     record["duration_s"] = clock() - t_start
     record["status"] = status
     record["log_lines"] = len(capture.lines)
     arrays_csv = None
-    log = manifest["logging"]
-    if status == "done" and log["strategy"] in ("arrays", "record") and log["arrays"]:
+    log = manifest.get("logging", {})
+    if status == "done" and log.get("strategy") in ("arrays", "record") and log["arrays"]:
         arrays_csv = _collect_arrays(client, log)
     return {"card.log": capture.text(), "arrays.csv": arrays_csv, "manifest": manifest, "run": record,
             "status": status}

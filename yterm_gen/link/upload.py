@@ -1,10 +1,20 @@
-"""Program download (``DL``) with verification by listing (``LS``). Upload never starts motion."""
+"""Program download (``DL``) with verification by listing (``LS``). Upload cannot cause motion.
+
+The design (docs/safety.md): the motors are off for the whole download (the platform rests on
+its park, where a leg goes anyway when its motor is off), and no ytgen program contains ``SH``,
+so that no line of a download that broke, run as an immediate command, can start motion: with
+the motors off the card refuses every move. The download is also watched: in download mode the
+card sends nothing until the closing backslash, so any byte it sends before then means that it
+is executing lines instead of storing them, and the download stops there. The listing then
+verifies every line.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from yterm_gen.link.client import CardClient, CardLinkError
 
@@ -21,6 +31,30 @@ def halt(client: CardClient, threads: int) -> None:
     client.send("EO0")
     client.send(";".join(f"HX{n}" for n in range(threads)))
     client.send("ST")
+
+
+def motors_off_for_download(client: CardClient, axes: str, park: dict[str, Any] | None) -> str:
+    """Make sure every motor is off before a download; return what was done.
+
+    Motors that are on are turned off only if every leg reads its park (the platform rests on
+    its stops, so nothing sinks); otherwise the upload is refused before anything is sent.
+    """
+    on = [a for a in axes if client.query_number(f"MG _MO{a}") == 0]
+    if not on:
+        return "motors already off"
+    if park is None:
+        raise CardLinkError(f"motors {''.join(on)} are on and this program has no manifest to say where the park "
+                            "is; park the platform (its motors off on the stops) before uploading; nothing was sent")
+    pos = [int(client.query_number(f"MG _TP{a}")) for a in axes]
+    away = [f"{a} {p - q:+d}" for a, p, q in zip(axes, pos, park["park"], strict=True)
+            if abs(p - q) > park["tolerance_counts"]]
+    if away:
+        raise CardLinkError("motors " + "".join(on) + " are on and the platform is not on its park (counts from it: "
+                            + ", ".join(away) + "); a download needs the motors off, which would drop it; stop "
+                            "and park it first (docs/safety.md); nothing was sent")
+    client.send(f"ST {axes}")
+    client.send(f"MO {axes}")
+    return f"motors {''.join(on)} turned off on the park"
 
 
 def download(client: CardClient, lines: list[str], *, pause_s: float = 0.0,
@@ -41,10 +75,20 @@ def download(client: CardClient, lines: list[str], *, pause_s: float = 0.0,
     if any("\\" in ln for ln in lines):
         raise CardLinkError("the program contains a backslash, which would end the download early")
     client.write(b"DL\r")
+    # In download mode the card answers nothing until the closing backslash: silence confirms it.
+    answer = client.drain(quiet_reads=3, max_reads=50)
+    if answer:
+        raise DownloadBroken(f"the card answered DL with {answer[:20]!r}: it is not downloading; nothing else "
+                             "was sent")
     for i, line in enumerate(lines, start=1):
         client.write(line.encode("ascii") + b"\r")
         if pause_s:
             time.sleep(pause_s)
+        stray = client.stray()
+        if stray:
+            raise DownloadBroken(f"the card answered during the download, at line {i} ({stray[:20]!r}): it left "
+                                 "download mode and ran the lines since as commands, with the motors off; the "
+                                 "download was stopped there")
         if progress is not None:
             progress(i, len(lines))
     client.write(b"\\")
@@ -55,10 +99,20 @@ def download(client: CardClient, lines: list[str], *, pause_s: float = 0.0,
         raise CardLinkError(f"the card refused the download: TC1 {code} {text}") from exc
 
 
-def listing(client: CardClient) -> list[str]:
-    """The program the card holds, from ``LS`` (``N line`` per line)."""
+class DownloadBroken(CardLinkError):
+    """The card showed that it was not storing the lines sent."""
+
+
+def listing(client: CardClient, expected_chars: int = 0) -> list[str]:
+    """The program the card holds, from ``LS`` (``N line`` per line).
+
+    The reply's deadline grows with the program (twice its time on the line, plus the client's
+    timeout), so that a long listing is not cut short and a stalled one still ends.
+    """
+    baud = float(getattr(client._io, "baudrate", 0) or 9600)
+    overall = client.timeout + 2.0 * expected_chars * 10.0 / baud
     out = []
-    for row in client.send("LS"):
+    for row in client.send("LS", overall_s=overall):
         number, _, text = row.partition(" ")
         if not number.isdigit():
             raise CardLinkError(f"unexpected LS line {row!r}")
@@ -68,7 +122,7 @@ def listing(client: CardClient) -> list[str]:
 
 def verify(client: CardClient, lines: list[str]) -> None:
     """Compare the card's listing with what was sent; raise on the first difference."""
-    held = listing(client)
+    held = listing(client, sum(len(ln) + 8 for ln in lines))
     for i, (sent, got) in enumerate(zip(lines, held, strict=False), start=1):
         if sent.strip() != got.strip():
             raise CardLinkError(f"verification failed at line {i}: sent {sent!r}, the card holds {got!r}")
@@ -77,8 +131,12 @@ def verify(client: CardClient, lines: list[str]) -> None:
 
 
 def upload(client: CardClient, text: str, *, threads: int = 4, pause_s: float = 0.0,
-           progress: Callable[[int, int], None] | None = None) -> int:
-    """Halt, download and verify a program; return the number of lines.
+           progress: Callable[[int, int], None] | None = None, axes: str = "ABCDEF",
+           park: dict[str, Any] | None = None) -> int:
+    """Motors off, halt, download and verify a program; return the number of lines.
+
+    On any failure the half-finished download is closed, and if the program sets the homed flag
+    (the homing program) the flag is cleared: a broken download may have run any of its lines.
 
     Parameters
     ----------
@@ -92,6 +150,10 @@ def upload(client: CardClient, text: str, *, threads: int = 4, pause_s: float = 
         Pause after each line [s].
     progress : callable, optional
         Called with (lines sent, total).
+    axes : str
+        The legs' card axes, whose motors must be off.
+    park : dict, optional
+        The manifest's park (counts and tolerance): motors on at the park are turned off.
 
     Returns
     -------
@@ -99,10 +161,30 @@ def upload(client: CardClient, text: str, *, threads: int = 4, pause_s: float = 
         Lines downloaded and verified.
     """
     lines = program_lines(text)
+    client.write(b"\\\r")
+    client.drain()
+    client.send("EO0")
+    motors_off_for_download(client, axes, park)
     halt(client, threads)
-    download(client, lines, pause_s=pause_s, progress=progress)
-    verify(client, lines)
+    try:
+        download(client, lines, pause_s=pause_s, progress=progress)
+        verify(client, lines)
+    except CardLinkError:
+        _after_failure(client, threads, lines)
+        raise
     return len(lines)
+
+
+def _after_failure(client: CardClient, threads: int, lines: list[str]) -> None:
+    """Close the download, halt what a broken download may have started, clear a homed flag it may have set."""
+    try:
+        client.write(b"\\\r")
+        client.drain()
+        client.send(";".join(f"HX{n}" for n in range(threads)))
+        if any("YHOMED=" in ln.replace(" ", "") for ln in lines):
+            client.send("YHOMED=0")
+    except CardLinkError:
+        pass
 
 
 def read_contour_data(path: Path) -> tuple[list[str], list[list[int]]]:
