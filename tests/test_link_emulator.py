@@ -462,7 +462,7 @@ def test_ctrl_c_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # type
     out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), progress=interrupt,
                       timeout_s=60.0)
     assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGINT"
-    assert out["run"]["stop"] == ["ST: ok", "XQ #YSTOP,0: ok", "the card reports YTGEN PARKED",
+    assert out["run"]["stop"] == ["sent ST, XQ #YSTOP,0", "the card reports YTGEN PARKED",
                                   "no axis moving; every leg on its park; motors off"]
     assert _parked(model, res.manifest) and not model.contour_axes
     # The way down is slow: after the stop no leg moved faster than the descent speed allows.

@@ -5,8 +5,8 @@ leg's true position in counts less an offset that power-up and ``DP`` define. At
 register reads 0 wherever the leg is. With a servo model the leg is the
 :class:`~yterm_gen.servo.model.AxisSimulator`: servoing when the motor is on, and with the motor
 off driven only by its load, so that a loaded leg back-drives its screw and sinks until it rests
-on its lower stop. Without a servo model the leg follows its command exactly and stays where it
-is when the motor is off.
+on its lower stop. Without a servo model the leg follows its command exactly (up to its hard
+stops) and stays where it is when the motor is off.
 """
 
 from __future__ import annotations
@@ -104,8 +104,8 @@ class Axis:
     def servo_step(self, counts_per_rad: float | None) -> None:
         """The leg over one sample: servoing, or back-driven by its load with the motor off."""
         if self.sim is None:
-            if self.servo_on:
-                self.true_fixed = self.commanded + self.offset
+            if self.servo_on:  # follows its command exactly, up to the hard stops
+                self.true_fixed = min(max(self.commanded + self.offset, self.stop_low), self.stop_high)
             return
         if self.servo_on:
             _, self.lsb = self.sim.step(self.commanded + round(self.offset), self.load_torque)

@@ -220,7 +220,12 @@ class Interpreter:
             raise CardError("unknown_command", s.text)
         if s.args.strip().startswith("?") and name in _ATTR:
             return self._interrogate(s)
-        return bool(handler(s, thread))
+        try:
+            return bool(handler(s, thread))
+        except (IndexError, ValueError, KeyError, OverflowError):
+            # A command whose arguments the handler cannot take (missing, malformed): the card
+            # answers such a line with ? like any other bad command; it never stops answering.
+            raise CardError("unknown_command", s.text) from None
 
     def _assign(self, s: Statement) -> bool:
         if len(s.name) > self.profile["program.name_chars"]:

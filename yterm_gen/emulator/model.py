@@ -91,6 +91,7 @@ class CardModel(Interpreter):
         self._blocked: list[str] | None = None
         self._out = bytearray()      # solicited replies
         self._fifo = bytearray()     # unsolicited output
+        self.printed = bytearray()   # everything the program printed (inspection: what the host may have missed)
         self.dropped = 0
         self.echo = bool(profile["behaviour.echo_default"])
         self.cw_msb = False
@@ -244,8 +245,11 @@ class CardModel(Interpreter):
         if len(text) > room:
             if not self.cw_drop:
                 return False
+            self.printed += text
             self.dropped += len(text) - max(room, 0)
             text = text[: max(room, 0)]
+        else:
+            self.printed += text
         self._fifo += bytes(c | 0x80 for c in text) if self.cw_msb else text
         return True
 
@@ -288,8 +292,20 @@ class CardModel(Interpreter):
     # -- time -----------------------------------------------------------------------------------
     def tick(self, seconds: float) -> None:
         """Advance the servo clock by whole samples (at least one)."""
-        for _ in range(max(1, round(seconds / self.dt))):
+        n = max(1, round(seconds / self.dt))
+        if self._idle():
+            # Nothing runs and every leg rests with its motor off: nothing would change but the
+            # clock (measured: uploads to an idle card run about 10x faster with this shortcut).
+            self.sample += n
+            return
+        for _ in range(n):
             self._sample()
+
+    def _idle(self) -> bool:
+        return (not self.threads and self._blocked is None and not self.contour_axes and not self.rec_period
+                and not self.truth_every
+                and all(not ax.servo_on and not ax.profiling and ax.at_rest(self.counts_per_rad)
+                        for ax in self.axes.values()))
 
     def _sample(self) -> None:
         if self._blocked is not None:

@@ -32,6 +32,19 @@ class _Pump:
         self._stop = threading.Event()
         self._last = time.monotonic()
         self._carry = 0.0
+        #: Fault injection: bytes per card second of line noise sent to the client (a card or line
+        #: that keeps talking), unflagged text lines between the card's own output.
+        self.flood_bps = 0.0
+        self._flood_carry = 0.0
+
+    def _flood(self, elapsed: float) -> bytes:
+        if not self.flood_bps:
+            return b""
+        self._flood_carry += elapsed * self.speed * self.flood_bps
+        n = int(self._flood_carry)
+        self._flood_carry -= n
+        pattern = b"NOISE ON THE LINE 0123456789\r\n"
+        return (pattern * (n // len(pattern) + 1))[:n]
 
     def stop(self) -> None:
         """Ask the loop to end."""
@@ -130,6 +143,11 @@ class TcpTransport(_Pump):
         self.server = socket.create_server((host, port))
         self.server.setblocking(False)
         self.address = self.server.getsockname()
+        self._cut = threading.Event()
+
+    def cut(self) -> None:
+        """Fault injection: cut the line (close the client's connection, take no other); the card runs on."""
+        self._cut.set()
 
     def serve(self) -> None:
         """Run until :meth:`stop`."""
@@ -137,9 +155,12 @@ class TcpTransport(_Pump):
         last_out = time.monotonic()
         try:
             while not self._stop.is_set():
+                if self._cut.is_set() and conn is not None:
+                    conn.close()
+                    conn = None
                 socks = [self.server] + ([conn] if conn else [])
                 ready, _, _ = select.select(socks, [], [], 0.001)
-                if self.server in ready and conn is None:
+                if self.server in ready and conn is None and not self._cut.is_set():
                     conn, _ = self.server.accept()
                     conn.setblocking(False)
                 if conn is not None and conn in ready:
@@ -155,7 +176,11 @@ class TcpTransport(_Pump):
                 self._advance()
                 now = time.monotonic()
                 budget = self._line_budget(now - last_out)
+                noise = self._flood(now - last_out)
                 last_out = now
+                if conn is not None and noise:
+                    with contextlib.suppress(OSError):
+                        conn.send(noise)
                 if conn is not None and self.model.pending_output():
                     out = self.model.read(budget)
                     try:

@@ -200,6 +200,10 @@ class CardClient:
         self._pending.clear()
         return bytes(got)
 
+    def mark_stale(self) -> None:
+        """Replies are owed that nobody will read: resynchronise before the next command."""
+        self._stale = True
+
     def resync(self) -> None:
         """After a timeout: drain the line, then send a no-op query and read up to its unique answer.
 
@@ -207,6 +211,9 @@ class CardClient:
         reads its own reply, never a stale one.
         """
         self._stale = False
+        # Finish any half-sent line and turn echo off (a corrupted byte may have turned it on:
+        # EO0 and EO1 differ in one bit), then wait until the line is quiet.
+        self.write(b"\rEO0\r")
         self.drain()
         self._token = (self._token % 9000) + 1
         token = 1000 + self._token
@@ -219,7 +226,8 @@ class CardClient:
                 self._stale = True
                 raise CardLinkError(f"the card did not answer a resynchronising MG {token} within {self.timeout:g} s")
             if b == ord("\n"):
-                text = line.decode("ascii", "replace").strip()
+                # The answer follows an echo of the command, if echo was on: take the last part.
+                text = line.decode("ascii", "replace").rstrip("\r").split("\r")[-1].strip()
                 line.clear()
                 try:
                     if float(text) == token:

@@ -185,15 +185,17 @@ def host_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture,
     said: list[str] = []
     axes = _axes(manifest)
     with _shielded(record):
+        # Written before any reply is read: a line that garbles or floods the replies must not
+        # keep the stop from reaching the card.
         try:
-            client.send(f"ST {axes}")
-            said.append("ST: ok")
-            client.send("YSTN=0;XQ #YSTOP,0")
-            said.append("XQ #YSTOP,0: ok")
+            client.write(f"ST {axes}\r".encode("ascii"))
+            client.write(b"YSTN=0;XQ #YSTOP,0\r")
         except YtgenError as exc:
             said.append(f"the stop could not be sent ({exc}); the card's watchdog stops and parks the platform "
                         f"within {manifest['park']['watchdog_s']:g} s of the last heartbeat if its program runs")
             return said
+        client.mark_stale()  # their acknowledgements are read (or dropped) by the resynchronisation
+        said.append("sent ST, XQ #YSTOP,0")
         said.append(_await_stop(client, manifest, capture, clock))
         try:
             said.append(describe_state(card_state(client, manifest), axes))
