@@ -83,7 +83,10 @@ def test_alignment_within_a_millisecond_with_card_clock_drift(tm1_run) -> None: 
     start = model.contour_start_sample
     true_daq = ((start * dt + card_t) * (1 + DRIFT) - (truth.time_s[0] * (1 + DRIFT) + 0.137)) * (1 + daq.clock_error)
     assert np.abs(fit.to_daq(card_t) - true_daq).max() < 1e-3
-    assert fit.drift == pytest.approx((1 + DRIFT) * (1 + daq.clock_error) - 1, abs=2e-5)
+    # The DAQ sees each toggle to within its 1 ms sample: the fitted slope's standard error is about
+    # 1 ms / (sqrt(N) T) for N toggles over T seconds; three of them.
+    span = card_t[-1] - card_t[0]
+    assert fit.drift == pytest.approx((1 + DRIFT) * (1 + daq.clock_error) - 1, abs=3e-3 / (np.sqrt(card_t.size) * span))
 
 
 def test_indicators_within_one_percent_of_the_true_motion(tm1_run) -> None:  # type: ignore[no-untyped-def]

@@ -373,3 +373,36 @@ def test_compile_names_the_unmeasured_card_facts_it_relies_on(tmp_path: Path, co
     assert load_card_profile(card).assumed() == []
     opts = CompileOptions(default_platform_path(), card, default_gains_path(), resource_dir("templates"))
     assert compile_file(data_path("motions", "tm1.csv"), opts).card_warnings == []
+
+
+def _heave_file(path: Path, speed: float) -> Path:
+    t = np.arange(0.0, 0.2001, 0.01)
+    z = 1.0502636 + speed * (t - 0.1)
+    path.write_text("time (s),x (m),y (m),z (m),roll (rad),pitch (rad),yaw (rad)\n"
+                    + "".join(f"{a:.2f},0,0,{b:.9f},0,0,0\n" for a, b in zip(t, z, strict=True)))
+    return path
+
+
+def test_a_trajectory_moving_at_its_edges_gets_a_lead_in_and_run_out(tmp_path: Path) -> None:
+    """Heave at 0.3 m/s from the first sample to the last: the contour still starts and ends at rest."""
+    from helpers import run_on_emulator
+
+    path = _heave_file(tmp_path / "edges.csv", 0.3)
+    code, text = run("compile", str(path), "-o", str(tmp_path / "o"))
+    assert code == 0, text
+    m = json.loads((tmp_path / "o" / "edges.manifest.json").read_text())
+    assert m["edges"]["lead_in_s"] > 0.2 and m["edges"]["run_out_s"] > 0.2
+    assert m["input"]["duration_s"] == pytest.approx(0.2)
+    # First and last segments barely move (the legs start and end at rest).
+    sp = m["card_profile"]["sample_period_s"]
+    targets = np.array(m["contour"]["boundary_counts"], dtype=float)
+    seg_t = (2.0 ** np.array(m["contour"]["segment_exponents"])) * sp
+    speed = np.abs(np.diff(targets, axis=0)) / seg_t[:, None] / 806299.2
+    assert speed[0].max() < 0.01 and speed[-1].max() < 0.01 and speed.max() > 0.25
+    # And it runs on the emulated card without tripping the error limit.
+    model, _, _ = run_on_emulator(str(path))
+    assert not model.errors
+    # At 0.45 m/s the lead-in and run-out the edges need take the motors past their continuous
+    # torque: refused, naming the check, leg and time, instead of compiled to jolt.
+    code, text = run("compile", str(_heave_file(tmp_path / "fast.csv", 0.45)), "-o", str(tmp_path / "f"))
+    assert code == 3 and "leg" in text and "t = " in text and not (tmp_path / "f").exists()

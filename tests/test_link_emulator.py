@@ -515,7 +515,10 @@ def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -
               * m["card_profile"]["sample_period_s"])
     fit = align(card_t, edges)
     assert fit.matched == card_t.size and fit.missing == 0
-    assert fit.drift == pytest.approx((1 + drift) * (1 + daq.clock_error) - 1, abs=2e-5)
+    # Each toggle is seen to within the DAQ's 1 ms sample: the slope's standard error is about
+    # 1 ms / (sqrt(N) T); three of them.
+    span = card_t[-1] - card_t[0]
+    assert fit.drift == pytest.approx((1 + drift) * (1 + daq.clock_error) - 1, abs=3e-3 / (np.sqrt(card_t.size) * span))
     # The true DAQ time of every toggle, from the ground truth (the contour's first sample).
     start = model.contour_start_sample
     true_daq = ((start * model.dt + card_t) * (1 + drift) - (truth.time_s[0] * (1 + drift) + offset)) * (1 + daq.clock_error)

@@ -46,7 +46,9 @@ FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "ranges": {"speed_max": (float, True), "accel_min": (float, True), "accel_max": (float, True),
                "accel_resolution": (float, True)},
     "behaviour": {"contour_starved": (str, False), "contour_full": (str, False), "bg_in_contour": (bool, False),
-                  "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False)},
+                  "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False),
+                  "stop_in_contour": (str, False), "xq_restarts_thread": (bool, False),
+                  "dl_keeps_variables": (bool, False)},
 }
 
 #: Values a text fact may take (the emulator models each; commissioning tells them apart).
@@ -55,13 +57,15 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour.contour_starved": ("hold", "error42"),
     "behaviour.contour_full": ("wait", "refuse"),
     "behaviour.redimension": ("replace", "refuse"),
+    "behaviour.stop_in_contour": ("decelerate", "immediate"),
 }
 
 #: Facts the program's safety or its logged data depend on: ``ytgen compile`` names the ones a
 #: profile still holds as assumptions.
 SAFETY_FACTS = ("servo.sample_period", "timing.time_ticks_per_sample", "format.torque_unit",
                 "behaviour.contour_starved", "behaviour.bg_in_contour", "behaviour.handlers_need_thread0",
-                "contour.buffer_segments", "ranges.accel_min", "ranges.accel_resolution", "servo.gain_scale")
+                "contour.buffer_segments", "ranges.accel_min", "ranges.accel_resolution", "servo.gain_scale",
+                "behaviour.stop_in_contour", "behaviour.xq_restarts_thread", "behaviour.dl_keeps_variables")
 
 
 @dataclass(frozen=True)

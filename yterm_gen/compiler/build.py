@@ -27,6 +27,7 @@ from yterm_gen.compiler.assemble import (
     load_templates,
     pack,
 )
+from yterm_gen.compiler.edges import Edges, rest_at_edges
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
 from yterm_gen.compiler.park import park_counts, park_manifest, park_values
@@ -76,6 +77,8 @@ class CompileOptions:
     watchdog_s: float = 2.0
     lead_speed_fraction: float = 0.1
     lead_accel_m_s2: float = 0.5
+    edge_accel_m_s2: float = 2.0
+    stop_decel_min_m_s2: float = 5.0
     report: bool = False
     data_strategy: str = "auto"
 
@@ -104,6 +107,12 @@ class Trajectory:
     cueing: dict[str, Any] | None
     cueing_results: Any = None
     cueing_doc: dict[str, Any] | None = None
+    input_duration_s: float | None = None  # before any lead-in and run-out
+
+    @property
+    def duration_s(self) -> float:
+        """The input's duration [s]."""
+        return float(self.input_duration_s if self.input_duration_s is not None else self.time_s[-1] - self.time_s[0])
 
 
 def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Trajectory:
@@ -169,6 +178,28 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
                      + ", ".join(f"{n} ({u})" for n, u in zip(table.names, table.units, strict=True)))
 
 
+def _rest_at_edges(traj: Trajectory, platform: Platform, opts: CompileOptions) -> tuple[Trajectory, Edges]:
+    """The trajectory from rest to rest (lead-in and run-out where needed), time from 0 again."""
+    from dataclasses import replace
+
+    g = platform.geometry
+    if traj.lengths is not None:
+        t, lengths, edges = rest_at_edges(traj.time_s, traj.lengths, lambda x: x, accel_m_s2=opts.edge_accel_m_s2)
+        poses = traj.poses
+        if edges.lead_in_s or edges.run_out_s:
+            fk = forward_kinematics_trajectory(lengths, g, time_s=t, speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
+            poses = fk.poses
+        out = replace(traj, time_s=t - t[0], poses=poses, lengths=lengths, input_duration_s=traj.duration_s)
+    else:
+        t, poses, edges = rest_at_edges(traj.time_s, traj.poses, lambda x: leg_lengths(x, g),
+                                        accel_m_s2=opts.edge_accel_m_s2)
+        out = replace(traj, time_s=t - t[0], poses=poses, input_duration_s=traj.duration_s)
+    if traj.cueing is not None and edges.lead_in_s:
+        ref = traj.cueing["reference"]
+        ref["time_s"] = _round(np.asarray(ref["time_s"]) + edges.lead_in_s, 4)
+    return out, edges
+
+
 def _round(a: FloatArray, digits: int) -> list[Any]:
     return np.round(np.asarray(a, dtype=np.float64), digits).tolist()
 
@@ -227,6 +258,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     traj = _load_input(path, opts, platform)
     if traj.time_s.size < 2:
         raise InputError(f"{path}: a trajectory needs at least two samples")
+    traj, edges = _rest_at_edges(traj, platform, opts)
 
     sp = profile["servo.sample_period"]
     g = platform.geometry
@@ -270,10 +302,12 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
                                profile["contour.increment_max"])
         mode = "adaptive"
     _check_contour(path, seg, platform, profile, sp)
+    stop_decel, stop_note = _stop_decel(path, seg, platform, profile, sp, opts)
 
     neutral = np.rint(platform.encoder.to_counts(leg_lengths(g.home_pose, g))).astype(np.int64)[0]
     first = seg.targets[0]
     lead = _lead_move(first - np.asarray(park_counts(platform)["zone_top"], dtype=np.int64), platform, opts, profile)
+    lead["stop"] = {"dc": stop_decel, **stop_note}
     contour_s = float(seg.boundaries[-1] * sp)
     log = plan_logging(opts.log, list(platform.card_axes), contour_s + 2.0 * lead["time_s"] + 2.0, profile)
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
@@ -328,6 +362,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
     manifest["contour"]["data"] = {"strategy": strategy}
+    manifest["edges"] = {"lead_in_s": round(edges.lead_in_s, 6), "run_out_s": round(edges.run_out_s, 6),
+                         "accel_m_s2": opts.edge_accel_m_s2}
     manifest["drive"] = drive
     if data_csv is not None:
         manifest["contour"]["data"].update({
@@ -495,6 +531,40 @@ def _check_contour(path: Path, seg: Segmentation, platform: Platform, profile: C
             "segment speed beyond the motor's maximum", "m/s", times[:-1], "slow the motion down")
 
 
+def _stop_decel(path: Path, seg: Segmentation, platform: Platform, profile: CardProfile, sp: float,
+                opts: CompileOptions) -> tuple[int, dict[str, Any]]:
+    """DC for the contour: a fault stop (``ST``) from any segment must end inside the software limits.
+
+    ``ST`` decelerates every axis at its DC from the speed of the segment playing. The smallest DC
+    (at least ``stop_decel_min_m_s2``) that stops every leg, at every segment, before the limit it
+    moves towards; refused when that needs more than the actuators' acceleration limit.
+    """
+    enc, g = platform.encoder, platform.geometry
+    soft = g.margin_m / 2.0
+    lo_m, hi_m = g.leg_min_m + soft, g.leg_max_m - soft
+    starts = enc.to_lengths(seg.targets[:-1].astype(np.float64))
+    ends = enc.to_lengths(seg.targets[1:].astype(np.float64))
+    seg_t = ((1 << seg.exponents) * sp)[:, None]
+    v = (ends - starts) / seg_t  # leg speed in each segment [m/s], + extends
+    room = np.where(v > 0, hi_m - np.maximum(starts, ends), np.minimum(starts, ends) - lo_m)
+    room = np.maximum(room, 1e-6)
+    need = v * v / (2.0 * room)
+    a_max = platform.actuator.acceleration_max_m_s2
+    k, leg = np.unravel_index(int(np.argmax(need)), need.shape)
+    if need[k, leg] > a_max:
+        raise LimitError(f"{path}: a fault stop on leg {leg + 1} at t = {seg.boundaries[k] * sp:.3f} s "
+                         f"({abs(v[k, leg]):.3f} m/s, {room[k, leg] * 1000:.1f} mm from its travel limit) would "
+                         f"need {need[k, leg]:.3g} m/s^2 to stop in time, beyond the {a_max:g} m/s^2 limit; "
+                         "slow the motion near the ends of the stroke")
+    a = max(opts.stop_decel_min_m_s2, float(need.max()) * 1.1)
+    a = min(a, a_max)
+    res = profile["ranges.accel_resolution"]
+    dc = int(min(max(math.ceil(a * enc.counts_per_m / res) * res, profile["ranges.accel_min"]),
+                 profile["ranges.accel_max"]))
+    return dc, {"decel_m_s2": dc / enc.counts_per_m, "needed_m_s2": float(need.max()),
+                "worst_leg": int(leg) + 1, "worst_t_s": float(seg.boundaries[k] * sp)}
+
+
 def _lead_move(delta: NDArray[np.int64], platform: Platform, opts: CompileOptions,
                profile: CardProfile) -> dict[str, Any]:
     """Per-axis SP/AC for a coordinated move that brings every leg in at the same time.
@@ -592,6 +662,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         "first_point": per(first.tolist()),
         "bit_run": str(sync.bit_run), "bit_sync": str(sync.bit_sync),
         "contour": contour_lines, "zeros": per([0] * 6),
+        "stop_decel": per([lead["stop"]["dc"]] * 6),
         "exit_wait": str(_exit_wait_samples(seg, profile)),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
@@ -709,7 +780,7 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
         "ytgen_version": __version__,
         "name": name,
         "input": {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "kind": traj.kind,
-                  "duration_s": float(traj.time_s[-1])},
+                  "duration_s": traj.duration_s},
         "program": {"file": f"{name}.dmc", "sha256": hashlib.sha256(program).hexdigest(), "version": version,
                     "lines": program.count(b"\r"), "bytes": len(program), "lint_findings": findings_count},
         "platform": {"name": platform.name, "file": platform.path.name, "sha256": platform.sha256,
@@ -753,7 +824,7 @@ def _summary(path: Path, name: str, traj: Trajectory, seg: Segmentation, mode: s
     um = seg.worst_deviation * platform.encoder.metres_per_count * 1e6
     src = traj.kind + (f" -> {opts.algorithm}" if traj.cueing else "")
     return [
-        f"compiled {path.name} ({src}, {traj.time_s[-1]:.2f} s) -> {name}.dmc",
+        f"compiled {path.name} ({src}, {traj.duration_s:.2f} s) -> {name}.dmc",
         (f"  segments {seg.count} {mode}, DT {int(seg.exponents.min())}..{int(seg.exponents.max())}, "
         f"worst deviation {seg.worst_deviation:.1f} counts ({um:.1f} um)"),
         (f"  program {rows['program lines']['used']}/{rows['program lines']['limit']} lines, "

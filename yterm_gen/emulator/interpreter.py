@@ -442,8 +442,36 @@ class Interpreter:
             self.contour_exit_pending = False
 
     def _cmd_ST(self, s: Statement, t: Thread | None) -> bool:
-        self._halt_motion(self._axes_arg(s))
+        """Stop: every named axis decelerates at its DC from the speed it has (a contour segment's
+        included) to rest, and contour mode ends (profile ``behaviour.stop_in_contour``)."""
+        letters = self._axes_arg(s)
+        speeds = self._contour_speeds()
+        decelerate = self.profile["behaviour.stop_in_contour"] == "decelerate"
+        for a in letters:
+            ax = self.axes[a]
+            v = speeds.get(a, 0.0) if ax.in_contour else (ax.velocity if ax.profiling else 0.0)
+            ax.in_contour = False
+            if v and ax.dc > 0 and (decelerate or ax.profiling):
+                ax.velocity = v
+                ax.target = ax.commanded + math.copysign(v * v / (2.0 * ax.dc), v)
+                ax.profiling = True
+            else:
+                ax.profiling = False
+                ax.target = ax.commanded
+                ax.velocity = 0.0
+        if not any(ax.in_contour for ax in self.axes.values()):
+            self.contour_queue.clear()  # type: ignore[attr-defined]
+            self.segment = None
+            self.contour_axes = ""
+            self.contour_exit_pending = False
         return True
+
+    def _contour_speeds(self) -> dict[str, float]:
+        """Commanded speed of each contour axis in the segment now playing [counts/s]."""
+        if self.segment is None:
+            return {}
+        exp, incs, _, _ = self.segment
+        return {a: inc / ((1 << exp) * self.dt) for a, inc in zip(self.contour_axes, incs, strict=True)}  # type: ignore[attr-defined]
 
     def _cmd_AB(self, s: Statement, t: Thread | None) -> bool:
         self._halt_motion("".join(self.letters))
@@ -687,6 +715,8 @@ class Interpreter:
         n = int(self._expr(args[1])) if len(args) > 1 else 0
         if not 0 <= n < self.profile["program.threads"]:
             raise CardError("out_of_range", f"thread {n}")
+        if n in self.threads and self.threads[n] is not t and not self.profile["behaviour.xq_restarts_thread"]:
+            raise CardError("running", f"thread {n} is running")
         self.threads[n] = Thread(self._label(args[0]))
         return True
 

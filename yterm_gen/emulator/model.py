@@ -227,6 +227,8 @@ class CardModel(Interpreter):
             raise CardError("bad_label", "labels")
         self.program_lines = lines
         self.program = prog
+        if not p["behaviour.dl_keeps_variables"]:
+            self.variables.clear()
 
     # -- replies --------------------------------------------------------------------------------
     def _refuse(self, situation: str) -> None:
