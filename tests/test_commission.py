@@ -24,7 +24,8 @@ CARDS = {
               "servo.sample_period": 0.001, "behaviour.redimension": "refuse", "behaviour.bg_in_contour": False,
               "behaviour.contour_starved": "error42", "behaviour.contour_full": "refuse",
               "contour.buffer_segments": 2, "behaviour.handlers_need_thread0": False, "program.lines": 500,
-              "program.line_chars": 70, "program.labels": 100, "program.name_chars": 8},
+              "program.line_chars": 70, "program.labels": 100, "program.name_chars": 8,
+              "behaviour.dl_keeps_variables": False, "behaviour.xq_restarts_thread": False},
 }
 
 
@@ -68,7 +69,8 @@ def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> No
                 "format.ls_number_width", "format.torque_unit", "servo.sample_period", "behaviour.redimension",
                 "behaviour.bg_in_contour", "behaviour.contour_starved", "behaviour.contour_full",
                 "contour.buffer_segments", "behaviour.handlers_need_thread0", "program.lines", "program.line_chars",
-                "program.labels", "program.name_chars"]
+                "program.labels", "program.name_chars", "behaviour.dl_keeps_variables",
+                "behaviour.xq_restarts_thread"]
     for key in modelled:
         assert written.limit(key).status == "measured", (key, report)
         assert written[key] == truth[key], (key, written[key], truth[key], report)

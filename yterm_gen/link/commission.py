@@ -36,6 +36,8 @@ PROBES = {
     "format.ls_number_width": "LS: padding of the line numbers",
     "format.torque_unit": "TTA on an axis whose motor is on: fractional volts or integer DAC units",
     "servo.sample_period": "MG TIME twice, the host clock between: TIME counts servo samples",
+    "behaviour.dl_keeps_variables": "a variable set before a DL, read after it",
+    "behaviour.xq_restarts_thread": "XQ to a thread that is running, from another thread",
     "behaviour.redimension": "DM of an existing array: accepted or refused",
     "behaviour.bg_in_contour": "_BGA read by a program during a zero-increment contour",
     "behaviour.contour_starved": "a contour left without data: TC 42 or nothing",
@@ -113,6 +115,8 @@ def commission(client: CardClient, profile: CardProfile, *, time_probe_s: float 
     _try(r, "program.lines", lambda: _limits(client, profile, r))
     _try(r, "format.ls_first_line", lambda: _listing(client, r))
     _try(r, "behaviour.handlers_need_thread0", lambda: _handlers(client, r, sleep))
+    _try(r, "behaviour.dl_keeps_variables", lambda: _dl_variables(client, r))
+    _try(r, "behaviour.xq_restarts_thread", lambda: _xq_restart(client, r, sleep))
     _try(r, "behaviour.bg_in_contour", lambda: _contour_program(client, profile, r, sleep))
     _try(r, "contour.buffer_segments", lambda: _contour_buffer(client, profile, r, clock, sleep))
     _try(r, "error codes", lambda: _codes(client, r))
@@ -273,12 +277,36 @@ def _run_program(client: CardClient, lines: list[str], label: str, thread: int, 
 
 
 def _handlers(client: CardClient, r: Commissioning, sleep: Callable[[float], None]) -> None:
-    client.send("YH=0")
-    _run_program(client, ["#YTA", "EN", "#YTB", "XQ #NOPE", "EN", "#CMDERR", "YH=1", "EN"], "#YTB", 1, 0.3, sleep)
+    _run_program(client, ["#YTA", "EN", "#YTB", "YH=0", "XQ #NOPE", "EN", "#CMDERR", "YH=1", "EN"], "#YTB", 1, 0.3,
+                 sleep)
     ran = client.query_number("MG YH") == 1
     client.tell_code()
     r.settle("behaviour.handlers_need_thread0", not ran,
              f"error in thread 1 with thread 0 ended: #CMDERR {'ran' if ran else 'did not run'}")
+
+
+def _dl_variables(client: CardClient, r: Commissioning) -> None:
+    client.send("YKEEP=4321")
+    download(client, ["#YTC", "EN"])
+    try:
+        kept = client.query_number("MG YKEEP") == 4321
+    except CardCommandError:
+        client.tell_code()
+        kept = False
+    r.settle("behaviour.dl_keeps_variables", kept, f"a variable set before DL {'kept' if kept else 'gone'} after it")
+
+
+def _xq_restart(client: CardClient, r: Commissioning, sleep: Callable[[float], None]) -> None:
+    # Thread 1 loops in #YTA; XQ #YTB,1 from thread 0 while it runs: restarted (YR=2) or refused.
+    _run_program(client, ["#YTA", "YR=1", "WT 50", "JP #YTA", "#YTB", "YR=2", "EN", "#YTM", "XQ #YTB,1", "EN"],
+                 "#YTA", 1, 0.2, sleep)
+    client.send("XQ #YTM,0")
+    sleep(0.3)
+    restarted = client.query_number("MG YR") == 2
+    client.tell_code()
+    r.settle("behaviour.xq_restarts_thread", restarted,
+             f"XQ #YTB,1 from thread 0 while thread 1 ran: {'restarted it' if restarted else 'refused'}")
+    client.send("HX1")
 
 
 def _contour_program(client: CardClient, profile: CardProfile, r: Commissioning,
