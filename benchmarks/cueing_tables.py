@@ -118,8 +118,9 @@ def main() -> None:
                 for m in CROSS_MODELS:
                     ratio = false_sum(docs[label], "mpc", m) / max(false_sum(docs[label], "ssc", m), 1e-12)
                     print(f"BENCH {motion}_{setting}_{label}_cross_{m}_mpc_vs_ssc_false {100.0 * (1.0 - ratio):.1f} %")
-                solver = docs[label]["algorithms"]["mpc"]["solver"]
-                print(f"BENCH {motion}_{setting}_{label}_mpc_realtime {solver['real_time_factor']:.2f} x")
+                timing = json.loads((work / f"{motion}-{setting}-{label}" / "timings.json").read_text())
+                print(f"BENCH {motion}_{setting}_{label}_mpc_realtime "
+                      f"{timing['algorithms']['mpc']['real_time_factor']:.2f} x")
             if "tuned" in docs:
                 for algo in ALGORITHMS:
                     change = 100.0 * (1.0 - objective(docs["tuned"], docs["default"], algo))

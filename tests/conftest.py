@@ -33,3 +33,13 @@ def pytest_configure(config: pytest.Config) -> None:
     # Registered here as well as in pyproject.toml: the installed-wheel run in .ci/run uses
     # neither the checkout's configuration nor its markers.
     config.addinivalue_line("markers", "slow: tests that take more than a few seconds")
+    config.addinivalue_line("markers", "fuzz: the long safety fuzz (thousands of cases); runs only with -m fuzz")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if "fuzz" in (config.getoption("markexpr", "") or ""):
+        return
+    skip = pytest.mark.skip(reason="the long safety fuzz runs only with -m fuzz")
+    for item in items:
+        if "fuzz" in item.keywords:
+            item.add_marker(skip)

@@ -232,8 +232,16 @@ def test_simulate_predictive_cueing_reports_its_solver_and_keeps_the_budget(tmp_
         assert a["parameters"]["prediction"] == ("oracle" if name == "mpc" else "causal")
         s = a["solver"]
         assert s["name"] == "daqp" and s["failed"] == 0 and s["solves"] > 10
-        assert s["solve_time_mean_s"] > 0 and s["real_time_factor"] > 0
+        assert not {"solve_time_mean_s", "total_time_s", "real_time_factor"} & set(s)  # timing goes apart
+        t = json.loads((out / "timings.json").read_text())["algorithms"][name]
+        assert t["solve_time_mean_s"] > 0 and t["real_time_factor"] > 0
     assert doc["algorithms"]["ssc"]["solver"] is None
+    # Same input, byte-identical summary and report (the timings differ run to run).
+    again = tmp_path / "s2"
+    assert run("simulate", str(data_path("motions", "lane-change.csv")), "-a", "ssc", "-a", "mpc",
+               "-a", "mpc-causal", "--stroke-use", "0.4", "-o", str(again))[0] == 0
+    for f in ("summary.json", "report.html", "mpc_pose.csv", "mpc-causal_sensors.csv"):
+        assert (out / f).read_bytes() == (again / f).read_bytes(), f
     assert (out / "mpc-causal_pose.csv").exists()
     assert "mpc-causal oto x" in output
     page = (out / "report.html").read_text()

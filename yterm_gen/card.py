@@ -8,6 +8,7 @@ Format: docs/card-profile.md.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -190,6 +191,8 @@ def load_card_profile(path: Path) -> CardProfile:
                 raise ConfigError(f"{path}: key '{name}' must be {kind.__name__}, got {value!r}")
             if name in CHOICES and value not in CHOICES[name]:
                 raise ConfigError(f"{path}: key '{name}' must be one of {', '.join(CHOICES[name])}, got {value!r}")
+            if kind in (int, float) and not math.isfinite(value):
+                raise ConfigError(f"{path}: key '{name}' must be finite, got {value!r}")
             if positive and value <= 0:
                 raise ConfigError(f"{path}: key '{name}' must be > 0, got {value!r}")
             entries[name] = Limit(float(value) if kind is float else value, status, str(item.get("source", "")))

@@ -196,21 +196,26 @@ def kinematics_fk(lengths: Path, output: Path, platform_path: Path | None, cold:
     plat = _load(platform_path)
     t, L, _ = read_lengths(lengths, plat)
     result = solve_fk(plat, t, L, cold=cold)
+    if result.failures:
+        import numpy as np
+
+        k = int(np.flatnonzero(~result.converged | result.near_singular | result.jump)[0])
+        raise YtgenError(f"{lengths}: {result.failures} samples did not converge, are near-singular or jumped, the "
+                         f"first at t = {t[k]:.4f} s (residual {result.residual_m[k]:.2e} m); nothing was written")
     atomic_write(output, fk_csv(plat, t, result))
     click.echo(f"{t.size} samples -> {output}: iterations max {result.iterations.max()}, "
                f"residual max {result.residual_m.max():.2e} m, failures {result.failures}")
-    if result.failures:
-        raise YtgenError(f"{lengths}: {result.failures} samples did not converge, are near-singular or jumped; "
-                         "see the residual column")
 
 
 def _vector3(ctx: click.Context, param: click.Parameter, value: str) -> tuple[float, float, float]:
+    import math
+
     try:
         parts = tuple(float(v) for v in value.split(","))
     except ValueError:
         raise click.BadParameter(f"expected three numbers x,y,z in metres, got {value!r}") from None
-    if len(parts) != 3:
-        raise click.BadParameter(f"expected three numbers x,y,z in metres, got {value!r}")
+    if len(parts) != 3 or not all(math.isfinite(v) and abs(v) <= 5.0 for v in parts):
+        raise click.BadParameter(f"expected three finite numbers x,y,z in metres, within 5 m, got {value!r}")
     return parts  # type: ignore[return-value]
 
 
@@ -304,7 +309,8 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
     deg/s). Writes OUT/summary.json (schema in docs/simulate.md), OUT/<algorithm>_pose.csv,
-    OUT/<algorithm>_sensors.csv and OUT/report.html, all at once or not at all. A trajectory
+    OUT/<algorithm>_sensors.csv and OUT/report.html, all at once or not at all, byte-identical for
+    the same input; with a predictive algorithm its solve times go to OUT/timings.json. A trajectory
     that would leave the platform's limits is refused (exit code 3).
     """
     import numpy as np
@@ -321,6 +327,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
         sensors_csv,
         summary,
         terminal_table,
+        timings_doc,
     )
     from yterm_gen.simulate import simulate as run_simulation
     from yterm_gen.tables import staged_outputs
@@ -338,8 +345,11 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     doc = summary(results, vehicle, motion_file, config)
     if others:
         doc["cross_model"] = json_ready({o.name: cross_model(results, vehicle, config, o, margins) for o in others})
+    timings = timings_doc(results)
     with staged_outputs(output) as stage:
         (stage / "summary.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        if timings is not None:
+            (stage / "timings.json").write_text(json.dumps(json_ready(timings), indent=2, sort_keys=True) + "\n")
         for res in results:
             (stage / f"{res.name}_pose.csv").write_text(pose_csv(res))
             (stage / f"{res.name}_sensors.csv").write_text(sensors_csv(res, vm.output_unit))
@@ -348,7 +358,10 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
         click.echo(f"warning: {w}", err=True)
     for line in terminal_table(doc):
         click.echo(line)
-    click.echo(f"-> {output}/summary.json, report.html")
+    for name, t in (timings or {}).get("algorithms", {}).items():
+        click.echo(f"{name}: QP solve {1e3 * t['solve_time_mean_s']:.1f} ms mean, {1e3 * t['solve_time_max_s']:.1f} ms "
+                   f"max, {t['real_time_factor']:.2f}x real time (timings.json)")
+    click.echo(f"-> {output}/summary.json, report.html" + (", timings.json" if timings else ""))
 
 
 def _log_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple[tuple[str, ...], float]:

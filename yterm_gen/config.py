@@ -133,6 +133,8 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a TOML file (byte {exc.start} is not UTF-8 text)") from None
 
 
 def _suggest(key: str, known: list[str]) -> str:
@@ -208,6 +210,9 @@ def parse_quantity(raw: Any, spec: Field, name: str, path: Path, statuses: froze
             raise ConfigError(f"{path}: key '{name}' must be text of shape {spec.shape or 'scalar'}")
         out: Any = value
     else:
+        items = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+            raise ConfigError(f"{path}: key '{name}' must be numeric (a number, not text), got {value!r}")
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):

@@ -30,7 +30,7 @@ from scipy.optimize import minimize
 from cueing.motion import VehicleMotion
 from yterm_gen.config import read_toml, toml_value
 from yterm_gen.cueing_config import params_path
-from yterm_gen.errors import InputError, LimitError
+from yterm_gen.errors import ConfigError, InputError, LimitError
 from yterm_gen.platform import Platform
 from yterm_gen.simulate import SimulationConfig, simulate
 
@@ -83,6 +83,8 @@ def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platf
     cfg = replace(config, param_files={**config.param_files, algorithm: param_file})
     try:
         res = simulate(motion, [algorithm], cfg, platform)[0]
+    except ConfigError:
+        raise  # a broken parameter file is its own error, never "leaves the limits"
     except (LimitError, InputError):
         return None
     sc = res.scores

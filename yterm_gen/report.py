@@ -184,10 +184,11 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
     if solved:
         parts.append("<h2>Predictive controller</h2>")
         parts.append(html_table(["algorithm", "steps", "QPs", "failed", "re-linearised", "iterations (mean)",
-                                 "solve mean (ms)", "solve max (ms)", "real time factor"],
+                                 "iterations (max)"],
                                 [[n, v["steps"], v["solves"], v["failed"], v["relinearised"], v["iterations_mean"],
-                                  1e3 * v["solve_time_mean_s"], 1e3 * v["solve_time_max_s"], v["real_time_factor"]]
-                                 for n, v in solved.items()], fmt="{:.3g}"))
+                                  v["iterations_max"]] for n, v in solved.items()], fmt="{:.3g}"))
+        parts.append("<p>Solve times are wall-clock figures and live in timings.json beside the summary, so "
+                     "that this report is the same for the same input.</p>")
     tracked = {n: a["tracking"] for n, a in doc["algorithms"].items() if a.get("tracking")}
     if tracked:
         parts.append("<h2>Platform model: commanded against reached poses</h2>")

@@ -167,6 +167,7 @@ class AlgorithmResult:
     trans_scale: float
     param_file: str
     solver: dict[str, Any] | None = None
+    timings: dict[str, Any] | None = None  # wall-clock figures: never in the byte-identical outputs
 
 
 def margins_for(model: VestibularModel, source: str) -> tuple[float, float]:
@@ -357,14 +358,28 @@ def _run_mpc(name: str, params: MPCParams, motion: VehicleMotion, config: Simula
         raise InputError(f"{name}: {exc}") from None
     poses = run_poses(run, setup)
     check_run_limits(run, poses, platform, name)
+    solver, timings = _solver_doc(stats, motion)
     return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config), 1.0,
-                           param_file, _solver_doc(stats, motion))
+                           param_file, solver, timings)
 
 
-def _solver_doc(stats: SolveStats, motion: VehicleMotion) -> dict[str, Any]:
-    doc: dict[str, Any] = {"name": "daqp", **stats.as_dict()}
-    doc["real_time_factor"] = motion.duration_s / stats.total_time_s if stats.total_time_s > 0 else None
-    return doc
+#: Solver statistics measured in wall-clock time: they go to timings.json, never into summary.json
+#: or the report, which are byte-identical for the same input.
+TIMING_KEYS = ("solve_time_mean_s", "solve_time_max_s", "total_time_s")
+
+
+def _solver_doc(stats: SolveStats, motion: VehicleMotion) -> tuple[dict[str, Any], dict[str, Any]]:
+    everything = stats.as_dict()
+    doc: dict[str, Any] = {"name": "daqp", **{k: v for k, v in everything.items() if k not in TIMING_KEYS}}
+    timings: dict[str, Any] = {k: everything[k] for k in TIMING_KEYS}
+    timings["real_time_factor"] = motion.duration_s / stats.total_time_s if stats.total_time_s > 0 else None
+    return doc, timings
+
+
+def timings_doc(results: list[AlgorithmResult]) -> dict[str, Any] | None:
+    """Wall-clock figures of the algorithms that have them (``timings.json``), or None."""
+    algos = {r.name: r.timings for r in results if r.timings}
+    return {"schema": "ytgen-timings/1", "algorithms": algos} if algos else None
 
 
 def prepare_motion(motion: VehicleMotion, config: SimulationConfig) -> VehicleMotion:

@@ -126,6 +126,11 @@ def read_table(path: Path) -> Table:
         Parsed table; non-numeric or missing cells are errors naming the line and column.
     """
     try:
+        if not path.is_file():
+            raise InputError(f"{path}: not a regular file" if path.exists() else f"{path}: file not found")
+        if path.stat().st_size > MAX_TABLE_BYTES:
+            raise InputError(f"{path}: {path.stat().st_size / 2**30:.1f} GiB; tables over "
+                             f"{MAX_TABLE_BYTES / 2**30:g} GiB are refused (split the motion)")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
@@ -197,8 +202,18 @@ def _parse_rows(path: Path, rows: list[str], line_numbers: list[int], names: lis
     raise InputError(f"{path}: could not parse the data rows")
 
 
+#: Largest table read [bytes]: a day of 100 Hz samples in 7 columns is about 0.6 GiB.
+MAX_TABLE_BYTES = 2 * 2**30
+#: Largest step between two samples [s]: sparser than this is no motion to interpolate, and a
+#: stray time would make the 1 ms pipeline allocate for all of it.
+MAX_TIME_STEP_S = 10.0
+#: Longest trajectory [s].
+MAX_DURATION_S = 24 * 3600.0
+
+
 def check_time(table: Table, time_s: FloatArray, *, uniform: bool = False) -> None:
-    """Require strictly increasing times (and, optionally, a uniform step).
+    """Require finite, strictly increasing times with no gap over 10 s, at most a day in all (and,
+    optionally, a uniform step).
 
     Parameters
     ----------
@@ -211,6 +226,9 @@ def check_time(table: Table, time_s: FloatArray, *, uniform: bool = False) -> No
     """
     if time_s.size == 0:
         raise InputError(f"{table.path}: no samples")
+    bad = np.flatnonzero(~np.isfinite(time_s))
+    if bad.size:
+        raise InputError(f"{table.path}: line {table.line_of(int(bad[0]))}: time is {time_s[bad[0]]}, not a number")
     d = np.diff(time_s)
     bad = np.flatnonzero(d <= 0)
     if bad.size:
@@ -218,6 +236,13 @@ def check_time(table: Table, time_s: FloatArray, *, uniform: bool = False) -> No
         what = "repeats" if d[bad[0]] == 0 else "goes backwards from"
         raise InputError(f"{table.path}: line {table.line_of(i)}: time {time_s[i]:.6g} s {what} "
                          f"{time_s[i - 1]:.6g} s on line {table.line_of(i - 1)}; times must increase")
+    gap = np.flatnonzero(d > MAX_TIME_STEP_S)
+    if gap.size:
+        i = int(gap[0]) + 1
+        raise InputError(f"{table.path}: line {table.line_of(i)}: time {time_s[i]:.6g} s is {d[gap[0]]:.6g} s after the "
+                         f"line before; samples more than {MAX_TIME_STEP_S:g} s apart are refused")
+    if time_s[-1] - time_s[0] > MAX_DURATION_S:
+        raise InputError(f"{table.path}: lasts {time_s[-1] - time_s[0]:.6g} s; at most {MAX_DURATION_S:g} s (a day)")
     if uniform and d.size and np.ptp(d) > 1e-6 * float(np.mean(d)):
         raise InputError(f"{table.path}: time step is not uniform")
 

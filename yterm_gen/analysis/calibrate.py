@@ -81,6 +81,11 @@ def fit_tilts(path: Path, daq: DaqSetup) -> list[ChannelFit]:
             fitted = True
             dof = max(n - 2, 1)
             se = float(np.sqrt(np.sum(res**2) / dof / np.sum((x - x.mean()) ** 2)))
+            nominal = abs(float(ch.sensitivity))
+            if not (abs(sens) > 10.0 * se and 0.1 * nominal <= abs(sens) <= 10.0 * nominal):
+                raise InputError(f"{path}: column {ch.column} does not follow the tilts: fitted sensitivity "
+                                 f"{sens:.3g} V/(m/s^2) (standard error {se:.2g}) against a nominal {nominal:.3g}; "
+                                 "is the sensor connected and is this its column? nothing was written")
         else:
             bias, sens, fitted = float(np.mean(v)), ch.sensitivity, False
             res = v - bias

@@ -42,10 +42,6 @@ from yterm_gen.platform import Platform
 FloatArray = NDArray[np.float64]
 CHANNELS = ("oto_x", "oto_y", "oto_z", "scc_x", "scc_y", "scc_z")
 DAQ_NAMES = ("daq.lvm", "daq.csv", "daq.tdms")
-REQUIRED = ("name", "program.sha256", "platform.sha256", "platform.file", "platform.card_axes", "card_profile.sample_period_s",
-            "logging.columns", "contour.segment_start_samples", "contour.end_sample", "contour.boundary_counts",
-            "sync.toggles", "sync.latency_samples", "card_profile.time_ticks_per_sample")
-
 
 @dataclass
 class RunInputs:
@@ -99,15 +95,10 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
     """
     if not folder.is_dir():
         raise InputError(f"{folder}: not a run folder (expected manifest.json and card.log in it)")
+    from yterm_gen.manifest import check_manifest
+
     man = _json(folder / "manifest.json")
-    if man.get("schema") != "ytgen-manifest/1":
-        raise InputError(f"{folder / 'manifest.json'}: schema {man.get('schema')!r}, expected 'ytgen-manifest/1'")
-    for key in REQUIRED:
-        node: Any = man
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                raise InputError(f"{folder / 'manifest.json'}: missing key '{key}'")
-            node = node[part]
+    check_manifest(man, folder / "manifest.json", "analysis")
     warnings: list[str] = []
     if (folder / "run.json").exists():
         rec = _json(folder / "run.json")

@@ -178,7 +178,8 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
                      + ", ".join(f"{n} ({u})" for n, u in zip(table.names, table.units, strict=True)))
 
 
-def _rest_at_edges(traj: Trajectory, platform: Platform, opts: CompileOptions) -> tuple[Trajectory, Edges]:
+def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
+                   opts: CompileOptions) -> tuple[Trajectory, Edges]:
     """The trajectory from rest to rest (lead-in and run-out where needed), time from 0 again."""
     from dataclasses import replace
 
@@ -186,6 +187,14 @@ def _rest_at_edges(traj: Trajectory, platform: Platform, opts: CompileOptions) -
     if traj.lengths is not None:
         t, lengths, edges = rest_at_edges(traj.time_s, traj.lengths, lambda x: x, accel_m_s2=opts.edge_accel_m_s2)
         poses = traj.poses
+        out_of = (lengths < g.usable_min_m) | (lengths > g.usable_max_m)
+        if out_of.any():
+            k, leg = (int(v) for v in np.argwhere(out_of)[0])
+            where = "lead-in" if t[k] < traj.time_s[0] else "run-out"
+            raise LimitError(f"{path}: the {where} that brings the legs {'from' if where == 'lead-in' else 'to'} rest "
+                             f"takes leg {leg + 1} to {lengths[k, leg]:.4f} m at t = {t[k] - t[0]:.3f} s, outside the "
+                             f"usable stroke {g.usable_min_m:.4f}..{g.usable_max_m:.4f} m; the input moves too fast "
+                             "at its edges; nothing was compiled")
         if edges.lead_in_s or edges.run_out_s:
             fk = forward_kinematics_trajectory(lengths, g, time_s=t, speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
             poses = fk.poses
@@ -250,7 +259,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         profile = profile.with_baud(opts.baud)
     gains = load_gains(opts.gains_path)
     templates = load_templates(opts.templates_dir)
-    name = opts.name or path.stem
+    name = _output_name(opts.name, path.stem)
     for leg, axis in enumerate(platform.card_axes):
         if axis not in profile["servo.axes"]:
             raise FitError(f"{platform.path}: leg {leg + 1} is wired to axis {axis}, which "
@@ -258,7 +267,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     traj = _load_input(path, opts, platform)
     if traj.time_s.size < 2:
         raise InputError(f"{path}: a trajectory needs at least two samples")
-    traj, edges = _rest_at_edges(traj, platform, opts)
+    traj, edges = _rest_at_edges(path, traj, platform, opts)
 
     sp = profile["servo.sample_period"]
     g = platform.geometry
@@ -266,8 +275,16 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     t_ms = t_ms[t_ms <= traj.time_s[-1] + 1e-12]
     poses_ms = pchip(traj.time_s, traj.poses, t_ms)
     if traj.lengths is not None:
+        # What the card plays is the 1 ms leg trajectory: its poses (direct kinematics, warm-started
+        # along the trajectory) are what the checks see, as for a pose input.
         lengths_ms = pchip(traj.time_s, traj.lengths, t_ms)
-        check_t, check_p = traj.time_s, traj.poses
+        fk_ms = forward_kinematics_trajectory(lengths_ms, g, time_s=t_ms,
+                                              speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
+        if fk_ms.failures:
+            k = int(np.flatnonzero(~fk_ms.converged | fk_ms.near_singular | fk_ms.jump)[0])
+            raise InputError(f"{path}: the interpolated leg lengths at t = {t_ms[k]:.3f} s have no regular pose "
+                             f"(direct kinematics residual {fk_ms.residual_m[k]:.2e} m)")
+        check_t, check_p = t_ms, fk_ms.poses
     else:
         lengths_ms = leg_lengths(poses_ms, g)
         check_t, check_p = t_ms, poses_ms
@@ -393,6 +410,18 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings, card_warnings)
 
 
+def _output_name(given: str | None, default: str) -> str:
+    """The outputs' base name: a plain file name, so that nothing is written outside -o."""
+    import re
+
+    name = given if given is not None else default
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}", name):
+        what = "--name" if given is not None else "the input's file name"
+        raise InputError(f"{what} {name!r}: a base name must be letters, digits, '.', '_' or '-' (at most 64, no "
+                         "folders), so that every output lands in the output folder")
+    return name
+
+
 def compile_homing(opts: CompileOptions) -> Compiled:
     """The homing program for the platform, card and gains of ``opts`` (see docs/safety.md).
 
@@ -407,7 +436,7 @@ def compile_homing(opts: CompileOptions) -> Compiled:
     profile = load_card_profile(opts.card_path)
     gains = load_gains(opts.gains_path)
     templates = load_templates(opts.templates_dir)
-    name = opts.name or "home"
+    name = _output_name(opts.name, "home")
     tl, _ = torque_limit(platform, profile)
     text, lines, version = homing_program(templates, platform, profile, gains, tl, opts.watchdog_s,
                                           str(opts.templates_dir / "home.dmc"))

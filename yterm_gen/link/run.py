@@ -129,13 +129,14 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     text : str
         The program text.
     """
+    from yterm_gen.manifest import check_manifest
+
     try:
         manifest = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: not a readable manifest ({exc})") from None
-    if manifest.get("schema") != "ytgen-manifest/1":
-        raise InputError(f"{path}: not a ytgen manifest (schema {manifest.get('schema')!r})")
-    program = path.parent / manifest["program"]["file"]
+    check_manifest(manifest, path, "run")
+    program = path.parent / Path(manifest["program"]["file"]).name
     try:
         data = program.read_bytes()
     except OSError:

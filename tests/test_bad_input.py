@@ -1,0 +1,155 @@
+"""Bad input, one class per case, as a user meets it: the command run as a process.
+
+Every case must end with exit code 1 or 2, one line on stderr naming the file, line or field,
+no traceback, and nothing written. The classes are those found by trying 250 bad inputs
+(issue 13): output paths that cannot be written, unbounded input, binary and non-finite data
+files, numbers written as text, wrong manifests, names that escape the output folder,
+calibrations that do not calibrate, and failures that left outputs behind.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from yterm_gen.compiler.gains import default_gains_path
+from yterm_gen.resources import data_path, default_platform_path
+
+POSE_HEADER = "time (s),x (m),y (m),z (m),roll (rad),pitch (rad),yaw (rad)\n"
+
+
+def ytgen(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=120,
+                          check=False, cwd=cwd)
+
+
+def refused(proc: subprocess.CompletedProcess[str], *words: str) -> None:
+    assert proc.returncode in (1, 2), (proc.returncode, proc.stdout, proc.stderr)
+    err = proc.stderr.strip()
+    assert "Traceback" not in err, err
+    if proc.returncode == 2:  # a usage error: click's usage lines, then one line saying what is wrong
+        err = err.splitlines()[-1]
+    assert len(err.splitlines()) == 1, err
+    for w in words:
+        assert w in err, err
+
+
+def _poses(path: Path, times: list[float]) -> Path:
+    path.write_text(POSE_HEADER + "".join(f"{t},0,0,1.0502636,0,0,0\n" for t in times))
+    return path
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("built") / "b"
+    proc = ytgen("compile", str(data_path("motions", "surge-step.csv")), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_output_folder_under_a_file(tmp_path: Path, built: Path) -> None:
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    refused(ytgen("compile", str(data_path("motions", "surge-step.csv")), "-o", str(blocker / "out")),
+            "file.txt", "is a file")
+    # run checks its output before it touches the card (a port that does not exist is never opened)
+    refused(ytgen("run", str(built / "surge-step.manifest.json"), "--port", "/dev/ytgen-none", "-o",
+                  str(blocker / "run"), "--yes"), "is a file")
+    assert blocker.read_text() == "x"
+
+
+def test_unbounded_input_is_refused_before_any_work(tmp_path: Path) -> None:
+    refused(ytgen("compile", str(_poses(tmp_path / "gap.csv", [0.0, 0.01, 1e6])), "-o", str(tmp_path / "o")),
+            "gap.csv", "line", "10 s apart")
+    refused(ytgen("compile", "/dev/zero", "-o", str(tmp_path / "o")), "/dev/zero", "not a regular file")
+    assert not (tmp_path / "o").exists()
+
+
+def test_binary_and_non_finite_data_files(tmp_path: Path) -> None:
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    refused(ytgen("compile", "-o", str(tmp_path / "o"), "--platform", str(binary)), "binary.toml", "not a TOML file")
+    gains = tmp_path / "gains.toml"
+    gains.write_text(default_gains_path().read_text().replace("kp = { value = 12.9,", "kp = { value = nan,"))
+    refused(ytgen("compile", "-o", str(tmp_path / "o"), "--gains", str(gains)), "gains.toml", "kp'", "finite")
+    refused(ytgen("simulate", str(data_path("motions", "tm1.csv")), "-o", str(tmp_path / "s"), "--head-offset",
+                  "nan,0,0"), "head-offset", "finite")
+    assert not (tmp_path / "o").exists() and not (tmp_path / "s").exists()
+
+
+def test_a_number_written_as_text_is_not_a_number(tmp_path: Path) -> None:
+    plat = tmp_path / "plat.toml"
+    plat.write_text(default_platform_path().read_text().replace("base_radius = { value = 0.402,",
+                                                                'base_radius = { value = "0.402",'))
+    refused(ytgen("platform", "show", "--platform", str(plat)), "plat.toml", "base_radius", "not text")
+
+
+def test_a_name_cannot_escape_the_output_folder(tmp_path: Path) -> None:
+    for name in ("../escape", "/tmp/abs", "a/b"):
+        refused(ytgen("compile", str(data_path("motions", "surge-step.csv")), "-o", str(tmp_path / "o"),
+                      "--name", name), "--name")
+    assert not (tmp_path / "o").exists() and not (tmp_path / "escape.dmc").exists()
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (lambda m: m.pop("park"), "missing key 'park"),
+    (lambda m: m["card_profile"].__setitem__("sample_period_s", 0), "sample_period_s"),
+    (lambda m: m["platform"].__setitem__("card_axes", "ABCDEF"), "card_axes"),
+    (lambda m: m["park"].__setitem__("tolerance_counts", "2000"), "tolerance_counts"),
+])
+def test_a_wrong_manifest_is_refused_before_the_card_is_touched(tmp_path: Path, built: Path, edit, key) -> None:  # type: ignore[no-untyped-def]
+    folder = tmp_path / "b"
+    shutil.copytree(built, folder)
+    path = folder / "surge-step.manifest.json"
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+    refused(ytgen("run", str(path), "--port", "/dev/ytgen-none", "-o", str(tmp_path / "r"), "--yes"),
+            "surge-step.manifest.json", key)
+    assert not (tmp_path / "r").exists()
+
+
+def test_analyze_refuses_a_manifest_with_a_zero_sample_period(tmp_path: Path, built: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    doc = json.loads((built / "surge-step.manifest.json").read_text())
+    doc["card_profile"]["sample_period_s"] = 0
+    (run / "manifest.json").write_text(json.dumps(doc))
+    (run / "card.log").write_text("")
+    refused(ytgen("analyze", str(run), "-o", str(tmp_path / "a")), "manifest.json", "sample_period_s")
+    assert not (tmp_path / "a").exists()
+
+
+def test_constant_calibration_readings_calibrate_nothing(tmp_path: Path) -> None:
+    tilts = tmp_path / "tilts.csv"
+    rows = [(0, 0), (10, 0), (-10, 0), (0, 10), (0, -10), (20, 20)]
+    tilts.write_text("roll (deg),pitch (deg),acc_x (V),acc_y (V),acc_z (V)\n"
+                     + "".join(f"{r},{p},1.6,1.6,1.6\n" for r, p in rows))
+    refused(ytgen("calibrate", str(tilts), "-o", str(tmp_path / "cal.toml")), "tilts.csv", "does not follow")
+    assert not (tmp_path / "cal.toml").exists()
+
+
+def test_kinematics_fk_leaves_nothing_behind_when_it_fails(tmp_path: Path) -> None:
+    legs = tmp_path / "legs.csv"
+    legs.write_text("time (s)," + ",".join(f"leg{i} (m)" for i in range(1, 7)) + "\n"
+                    "0,1.0945,1.0945,1.0945,1.0945,1.0945,1.0945\n0.01,1.2,0.95,1.2,0.95,1.2,0.95\n")
+    proc = ytgen("kinematics", "fk", str(legs), "-o", str(tmp_path / "poses.csv"), "--cold")
+    if proc.returncode == 0:  # these lengths may have a pose; then there is nothing to test here
+        pytest.skip("the lengths have a regular pose")
+    refused(proc, "legs.csv")
+    assert not (tmp_path / "poses.csv").exists()
+
+
+def test_a_broken_parameter_file_is_named_as_such(tmp_path: Path) -> None:
+    params = tmp_path / "cwa.toml"
+    params.write_text(data_path("cueing", "cwa.toml").read_text().replace('schema = "ytgen-cueing/1"',
+                                                                            'schema = "ytgen-cueing/9"'))
+    proc = ytgen("tune-cueing", "-a", "cwa", "--train", "tm1", "--holdout", "tm2", "-o", str(tmp_path / "t"),
+                 "--params", str(params), "--evaluations", "5")
+    refused(proc, "cwa.toml", "schema")
+    assert "leaves the platform" not in proc.stderr and not (tmp_path / "t").exists()
