@@ -26,6 +26,9 @@ from yterm_gen.link.client import CardClient, open_port
 from yterm_gen.link.upload import upload
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's cueing.py must not shadow cueing
+from emulated import home, run_compiled
+
 
 def main() -> None:
     opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(), resource_dir("templates"))
@@ -43,14 +46,13 @@ def main() -> None:
     model = build_model({})
     shared_models["r"] = model
     client = CardClient(open_port("ytsim://?id=r", 19200), timeout=2.0)
-    upload(client, text)
+    home(client, model)
     model.truth_every = 1
-    client.send("XQ #RUN")
     t0 = time.perf_counter()
     sample0 = model.sample
-    while b"YTGEN DONE" not in client.unsolicited and model.sample < sample0 + 120_000:
-        model.tick(0.05)
-        client.poll(0.0)
+    out = run_compiled(client, model, res)
+    if out["status"] != "done":
+        raise SystemExit(f"the emulated run ended {out['status']}")
     wall = time.perf_counter() - t0
     card_s = (model.sample - sample0) * model.dt
     print(f"BENCH emulator_realtime_factor {card_s / wall:.1f} x")

@@ -28,25 +28,38 @@ from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.cueing_config import load_vestibular
 from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
 from yterm_gen.link.client import CardClient, open_port
-from yterm_gen.link.upload import upload
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's cueing.py must not shadow cueing
+from emulated import home, run_compiled
+
+
+def _roomy_card() -> Path:
+    """The bundled card profile with room for the 1-count program (the question here is what the
+    segmentation does to the motion, not whether a program fits): compiler and emulated card both."""
+    import tempfile
+
+    path = Path(tempfile.mkdtemp()) / "roomy.toml"
+    path.write_text(default_card_path().read_text().replace("lines = { value = 999,", "lines = { value = 4000,"))
+    return path
+
+
+ROOMY = _roomy_card()
+
 
 def executed_scores(tolerance: float) -> dict[str, tuple[float, float]]:
-    opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(), resource_dir("templates"))
+    opts = CompileOptions(default_platform_path(), ROOMY, default_gains_path(), resource_dir("templates"))
     res = compile_file(data_path("motions", "combined.csv"), replace(opts, tolerance_counts=tolerance))
     m = res.manifest
-    model = build_model({})
+    model = build_model({"card": str(ROOMY)})
     key = f"seg{tolerance}"
     shared_models[key] = model
     client = CardClient(open_port(f"ytsim://?id={key}", 19200), timeout=2.0)
-    upload(client, res.files["combined.dmc"].decode("ascii"))
+    home(client, model)
     model.truth_every = 10  # 100 Hz, the cueing rate
-    client.send("XQ #RUN")
-    while b"YTGEN DONE" not in client.unsolicited:
-        model.tick(0.05)
-        client.poll(0.0)
+    if run_compiled(client, model, res)["status"] != "done":
+        raise SystemExit("the emulated run did not complete")
     start = next(s for s, v in model.output_log if v & 1)
     samples = np.array([s for s, _, _ in model.truth])
     true = np.array([t for _, _, t in model.truth])

@@ -153,3 +153,74 @@ def test_a_broken_parameter_file_is_named_as_such(tmp_path: Path) -> None:
                  "--params", str(params), "--evaluations", "5")
     refused(proc, "cwa.toml", "schema")
     assert "leaves the platform" not in proc.stderr and not (tmp_path / "t").exists()
+
+
+def _garbage_files(d: Path) -> dict[str, Path]:
+    import random
+
+    rng = random.Random(1)
+    pose = "time (s),x (m),y (m),z (m),roll (rad),pitch (rad),yaw (rad)\n"
+    motion = "time (s),f_x (m/s^2),f_y (m/s^2),f_z (m/s^2),w_x (rad/s),w_y (rad/s),w_z (rad/s)\n"
+    legs = "time (s),leg1 (m),leg2 (m),leg3 (m),leg4 (m),leg5 (m),leg6 (m)\n"
+    files: dict[str, str | bytes] = {
+        "empty.csv": "", "header_only.csv": pose,
+        "nan.csv": pose + "0,0,0,1.05,0,0,0\n0.01,nan,0,1.05,0,0,0\n",
+        "inf.csv": pose + "0,0,0,1.05,0,0,0\n0.01,inf,0,1.05,0,0,0\n",
+        "backwards.csv": pose + "0,0,0,1.05,0,0,0\n-1,0,0,1.05,0,0,0\n",
+        "short_row.csv": pose + "0,0,0,1.05,0,0\n",
+        "wrong_unit.csv": pose.replace("x (m)", "x (km)") + "0,0,0,1.05,0,0,0\n0.1,0,0,1.05,0,0,0\n",
+        "far.csv": pose + "0,0,0,1.05,0,0,0\n0.1,5,0,1.05,0,0,0\n",
+        "binary.csv": bytes(rng.randrange(256) for _ in range(3000)),
+        "latin1.csv": "time (s),x (m)\n0,\xe9\n".encode("latin-1"),
+        "legs_neg.csv": legs + "0,-1,1,1,1,1,1\n0.1,1,1,1,1,1,1\n",
+        "motion_gap.csv": motion + "0,0,0,9.81,0,0,0\n100000,0,0,9.81,0,0,0\n",
+        "motion_nan.csv": motion + "0,0,0,9.81,0,0,0\n0.01,nan,0,9.81,0,0,0\n0.02,0,0,9.81,0,0,0\n",
+        "dup_col.csv": "time (s),x (m),x (m)\n0,0,0\n",
+        "bad.toml": "[[[ not toml", "empty.toml": "", "bin.toml": bytes(range(256)),
+    }
+    out = {}
+    for name, content in files.items():
+        (d / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+        out[name] = d / name
+    return out
+
+
+def test_a_sweep_of_bad_inputs_each_gets_one_line(tmp_path: Path) -> None:
+    """About a hundred bad inputs across the commands: each is refused in one line, none crashes."""
+    from click.testing import CliRunner
+
+    from yterm_gen.cli import main
+
+    files = _garbage_files(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    runs = []
+    for name, path in files.items():
+        if name.endswith(".csv"):
+            runs += [["compile", str(path), "-o", str(tmp_path / "o")],
+                     ["kinematics", "ik", str(path), "-o", str(tmp_path / "ik.csv")],
+                     ["simulate", str(path), "-o", str(tmp_path / "s")],
+                     ["kinematics", "fk", str(path), "-o", str(tmp_path / "fk.csv")],
+                     ["check", str(path)]]
+        else:
+            runs += [["compile", "-o", str(tmp_path / "o"), opt, str(path)] for opt in ("--platform", "--gains", "--card")]
+            runs.append(["tune", "-o", str(tmp_path / "t"), "--platform", str(path)])
+    runs += [["compile", "-o", str(tmp_path / "afile" / "x")], ["compile", "--name", "../../x", "-o", str(tmp_path / "o")],
+             ["tune", "-o", str(tmp_path / "t"), "--gains", "abc"], ["tune", "-o", str(tmp_path / "t"), "--gains", "nan,1"],
+             ["tune", "-o", str(tmp_path / "t"), "--mass-range", "workspace", "--search"],
+             ["analyze", str(tmp_path / "afile")], ["analyze", str(tmp_path)],
+             ["calibrate", str(files["empty.csv"]), "-o", str(tmp_path / "c.toml")],
+             ["motion", "generate", "nope", "-o", str(tmp_path / "m.csv")],
+             ["platform", "show", "--platform", str(files["empty.toml"])],
+             ["upload", str(files["binary.csv"]), "--port", "/dev/ytgen-none"],
+             ["run", str(files["empty.csv"]), "--port", "x", "-o", str(tmp_path / "r")],
+             ["emulate", "--tcp", "999.1.1.1:1"]]
+    failures = []
+    for args in runs:
+        r = CliRunner().invoke(main, args)
+        lines = [ln for ln in (r.output or "").strip().splitlines() if ln.startswith("Error")]
+        if r.exit_code == 0 or not isinstance(r.exception, SystemExit | type(None)) or len(lines) != 1:
+            failures.append((args[:2], r.exit_code, repr(r.exception)[:120], (r.output or "")[-200:]))
+    assert not failures, failures
+    assert len(runs) >= 90
+    for p in ("o", "s", "ik.csv", "fk.csv", "t", "c.toml", "m.csv", "r"):
+        assert not (tmp_path / p).exists(), p

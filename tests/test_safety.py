@@ -6,6 +6,7 @@ what the host says it did. See docs/safety.md.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import subprocess
@@ -29,6 +30,7 @@ from yterm_gen.link.upload import upload
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+LIMITS_COUNTS_PER_M = 806299.2
 
 
 def _opts() -> CompileOptions:
@@ -88,19 +90,46 @@ def test_a_dl_the_card_answers_gets_no_program_line() -> None:
 
 
 # -- the card refuses an un-homed platform ----------------------------------------------------------
-@pytest.mark.parametrize("motion", ["surge-step.csv", "example_poses.csv", "tm2.csv"])
+def _leg_file(path: Path) -> Path:
+    from kinematics import leg_lengths
+    from yterm_gen.platform import load_platform
+    from yterm_gen.trajectories import read_poses
+
+    traj = read_poses(data_path("motions", "example_poses.csv"))
+    L = leg_lengths(traj.poses[:600], load_platform(default_platform_path()).geometry)
+    path.write_text("time (s)," + ",".join(f"leg{i} (m)" for i in range(1, 7)) + "\n"
+                    + "".join(f"{t:.3f}," + ",".join(f"{v:.7f}" for v in row) + "\n"
+                              for t, row in zip(traj.time_s[:600], L, strict=True)))
+    return path
+
+
+@pytest.mark.parametrize("motion", ["surge-step.csv", "example_poses.csv", "tm2.csv", "legs", "homing"])
 def test_a_power_up_card_refuses_to_move_under_every_program(motion: str, tmp_path: Path) -> None:
-    res = compile_file(data_path("motions", motion), _opts())
+    """Every kind of program (vehicle motion, poses, legs) refuses on a card that was never homed;
+    the homing program itself moves each leg at most its press onto the stop it already rests on."""
+    from yterm_gen.compiler.build import compile_homing
+
+    if motion == "homing":
+        res = compile_homing(_opts())
+    else:
+        path = _leg_file(tmp_path / "legs.csv") if motion == "legs" else data_path("motions", motion)
+        res = compile_file(path, _opts())
+    label = res.manifest["start_label"]
     model = build_model({"servo": "1"})  # legs sunk onto their lower stops, registers 0
     shared_models["pu"] = model
     c = CardClient(open_port("ytsim://?id=pu", 19200), timeout=1.0)
     before = _true(model)
     upload(c, res.files[f"{res.name}.dmc"].decode("ascii"), park=res.manifest["park"])
     c.send("SH ABCDEF")  # even if someone turns the servos on by hand and starts it
-    c.send("XQ #RUN")
-    assert run_until(model, c, [b"YTGEN NOT HOMED", b"YTGEN DONE"], seconds=10.0) == b"YTGEN NOT HOMED"
+    c.send(f"XQ {label}")
+    if motion == "homing":
+        assert run_until(model, c, [b"YTGEN HOMED", b"YTGEN HOLDING"], seconds=10.0) == b"YTGEN HOMED"
+        tol = 0.0015 * LIMITS_COUNTS_PER_M
+    else:
+        assert run_until(model, c, [b"YTGEN NOT HOMED", b"YTGEN DONE"], seconds=10.0) == b"YTGEN NOT HOMED"
+        tol = 2.0
     model.tick(1.0)
-    assert np.abs(_true(model) - before).max() < 2.0 and model.outputs == 0
+    assert np.abs(_true(model) - before).max() < tol and model.outputs == 0
 
 
 # -- the host's stops, as the lab runs them: ytgen run in a process, the card on TCP ---------------
@@ -127,6 +156,18 @@ def _homed_tcp(build: Path, speed: float = 6.0):  # type: ignore[no-untyped-def]
     return transport, thread, port
 
 
+@contextlib.contextmanager
+def _lab_card(build: Path):  # type: ignore[no-untyped-def]
+    """A homed emulated card on TCP holding the surge-step program: (park, transport, model, port)."""
+    park = json.loads((build / "surge-step.manifest.json").read_text())["park"]
+    transport, thread, port = _homed_tcp(build)
+    try:
+        yield park, transport, transport.model, port
+    finally:
+        transport.stop()
+        thread.join(2.0)
+
+
 def _start_run(build: Path, port: str, out: Path, *extra: str) -> subprocess.Popen[str]:
     return subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "surge-step.manifest.json"),
                              "--port", port, "-o", str(out), "--yes", *extra],
@@ -149,10 +190,7 @@ def _wait_parked(model, park, seconds: float = 30.0) -> None:  # type: ignore[no
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_to_ytgen_run_stops_lowers_and_parks(build: Path, tmp_path: Path, sig: int) -> None:
-    park = json.loads((build / "surge-step.manifest.json").read_text())["park"]
-    transport, thread, port = _homed_tcp(build)
-    model = transport.model
-    try:
+    with _lab_card(build) as (park, _transport, model, port):
         proc = _start_run(build, port, tmp_path / "run")
         _wait_for_contour(model, proc)
         lifted = _true(model) - np.array(park["park"])
@@ -164,16 +202,10 @@ def test_a_signal_to_ytgen_run_stops_lowers_and_parks(build: Path, tmp_path: Pat
         assert _parked(model, park) and lifted.max() > 4000  # it had lifted; it is down
         record = json.loads((tmp_path / "run" / "run.json").read_text())
         assert record["status"] == "interrupted" and record["signal"] == signal.Signals(sig).name
-    finally:
-        transport.stop()
-        thread.join(2.0)
 
 
 def test_a_cut_link_ends_in_the_card_watchdogs_stop(build: Path, tmp_path: Path) -> None:
-    park = json.loads((build / "surge-step.manifest.json").read_text())["park"]
-    transport, thread, port = _homed_tcp(build)
-    model = transport.model
-    try:
+    with _lab_card(build) as (park, transport, model, port):
         proc = _start_run(build, port, tmp_path / "run")
         _wait_for_contour(model, proc)
         transport.cut()
@@ -183,16 +215,10 @@ def test_a_cut_link_ends_in_the_card_watchdogs_stop(build: Path, tmp_path: Path)
         _wait_parked(model, park)
         assert _parked(model, park)
         assert b"YTGEN WATCHDOG" in model.printed
-    finally:
-        transport.stop()
-        thread.join(2.0)
 
 
 def test_a_flooding_card_cannot_hold_off_the_deadline(build: Path, tmp_path: Path) -> None:
-    park = json.loads((build / "surge-step.manifest.json").read_text())["park"]
-    transport, thread, port = _homed_tcp(build)
-    model = transport.model
-    try:
+    with _lab_card(build) as (park, transport, model, port):
         t0 = time.monotonic()
         proc = _start_run(build, port, tmp_path / "run", "--deadline", "40", "--timeout", "0.5")
         _wait_for_contour(model, proc)
@@ -203,9 +229,6 @@ def test_a_flooding_card_cannot_hold_off_the_deadline(build: Path, tmp_path: Pat
         assert took < 40.0 + park["stop_s"] + 30.0
         _wait_parked(model, park)
         assert _parked(model, park)  # the stop reached the card through the noise
-    finally:
-        transport.stop()
-        thread.join(2.0)
 
 
 # -- link deadlines and resynchronisation --------------------------------------------------------

@@ -195,7 +195,7 @@ def test_tune_search_writes_gains_that_compile(tmp_path: Path) -> None:
         (["--mass-range", "80,10"], "load masses must satisfy"),
         (["--mass-range", "abc"], "expected MIN,MAX"),
         (["--gains", "12.9"], "expected KP,KD"),
-        (["--gains", "-1,290"], "KP must be > 0"),
+        (["--gains", "-1,290"], "KP must be a finite number > 0"),
         (["--gains", "3000,0"], "unstable sampled loop"),
         (["--extra-delay", "1"], "unstable sampled loop at 10 kg"),
     ],

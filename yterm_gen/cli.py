@@ -509,6 +509,8 @@ def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arra
         text = program.read_bytes().decode("ascii")
     except UnicodeDecodeError as exc:
         raise YtgenError(f"{program}: byte {exc.start}: not ASCII; the card takes ASCII programs") from None
+    if not text.strip():
+        raise YtgenError(f"{program}: empty; there is no program to check")
     findings = lint(text, profile, tuple(a.strip() for a in external_arrays.split(",") if a.strip()))
     for f in findings:
         click.echo(f.format(str(program)))
@@ -560,8 +562,10 @@ def tune_cmd(gains_spec: str, mass_range: str, gamma: float, search: bool, weigh
         kp, kd = (float(v) for v in gains_spec.split(","))
     except ValueError:
         raise click.BadParameter(f"expected KP,KD such as 12.9,290, got {gains_spec!r}", param_hint="--gains") from None
-    if kp <= 0 or kd < 0:
-        raise click.BadParameter(f"KP must be > 0 and KD >= 0, got {gains_spec!r}", param_hint="--gains")
+    import math
+
+    if not (math.isfinite(kp) and math.isfinite(kd)) or kp <= 0 or kd < 0:
+        raise click.BadParameter(f"KP must be a finite number > 0 and KD >= 0, got {gains_spec!r}", param_hint="--gains")
     plat = _load(platform_path)
     profile = load_card_profile(card_path or default_card_path())
     if mass_range == "workspace":

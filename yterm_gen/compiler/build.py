@@ -178,6 +178,19 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
                      + ", ".join(f"{n} ({u})" for n, u in zip(table.names, table.units, strict=True)))
 
 
+def _check_stroke_first(path: Path, traj: Trajectory, platform: Platform) -> None:
+    """The input's own samples inside the usable stroke: refused at once, before any 1 ms work."""
+    g = platform.geometry
+    L = traj.lengths if traj.lengths is not None else leg_lengths(traj.poses, g)
+    bad = ~np.isfinite(L) | (L < g.usable_min_m) | (L > g.usable_max_m)
+    if bad.any():
+        k, leg = (int(v) for v in np.argwhere(bad)[0])
+        side = "too long" if L[k, leg] > g.usable_max_m else "too short"
+        raise LimitError(f"{path}: stroke ({side}) limit exceeded on leg {leg + 1} at t = {traj.time_s[k]:.3f} s: "
+                         f"{L[k, leg]:.4f} m outside the usable stroke {g.usable_min_m:.4f}..{g.usable_max_m:.4f} m; "
+                         "nothing was compiled")
+
+
 def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
                    opts: CompileOptions) -> tuple[Trajectory, Edges]:
     """The trajectory from rest to rest (lead-in and run-out where needed), time from 0 again."""
@@ -267,6 +280,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     traj = _load_input(path, opts, platform)
     if traj.time_s.size < 2:
         raise InputError(f"{path}: a trajectory needs at least two samples")
+    _check_stroke_first(path, traj, platform)
     traj, edges = _rest_at_edges(path, traj, platform, opts)
 
     sp = profile["servo.sample_period"]

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from yterm_gen.errors import InputError
 from yterm_gen.servo.model import AxisParameters, CardGains, controller, discrete_loop_poles, plant
 
 FloatArray = NDArray[np.float64]
@@ -287,7 +288,7 @@ def search_gains(params: AxisParameters, loads: LoadRange, *, weight: str = "exa
     kds = np.log(np.logspace(0, 3.5, grid))
     best = min(((cost(np.array([a, b])), a, b) for a in kps for b in kds), key=lambda t: t[0])
     if best[0] >= 1e6:
-        raise ValueError("no PD gains meet robust stability, discrete stability and the noise limit over this "
+        raise InputError("no PD gains meet robust stability, discrete stability and the noise limit over this "
                          "load range; widen the noise limit or narrow the range")
     res = minimize(cost, np.array([best[1], best[2]]), method="Nelder-Mead",
                    options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 400})
