@@ -86,3 +86,14 @@ def test_imported_from_install_when_asked() -> None:
 def test_no_conftest_at_root_and_no_tests_init() -> None:
     assert not (ROOT / "conftest.py").exists()
     assert not (ROOT / "tests" / "__init__.py").exists()
+
+
+def test_ci_runs_exactly_the_readme_commands() -> None:
+    readme, ci = ROOT / "README.md", ROOT / ".ci" / "run"
+    if not (readme.exists() and ci.exists()):
+        pytest.skip("not in a checkout (the installed-wheel run)")
+    blocks = re.findall(r"```sh\n(.*?)\n```", readme.read_text(), re.S)[:2]
+    assert len(blocks) == 2 and all("python3 -m venv .venv" in b for b in blocks)
+    lines = ci.read_text().splitlines()
+    for b in blocks:
+        assert b in lines, b
