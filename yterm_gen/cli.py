@@ -630,7 +630,11 @@ def _timeout_option(func: Any) -> Any:
                    "line would have recorded (daq.lvm, per data/daq/colivri-sen.toml) into this folder.")
 def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, state: str,
                 daq_out: Path | None) -> None:
-    """Emulate the SMC-2000 with the bundled card profile and platform until Ctrl-C.
+    """Emulate the SMC-2000 with the bundled card profile and platform until Ctrl-C or SIGTERM.
+
+    With --daq-out, the card records its ground truth at every servo sample; on exit it writes
+    DIR/truth.csv (true leg positions, poses, IMU motion) and DIR/daq.lvm (what the lab's DAQ
+    would have recorded, sync line included), for ytgen analyze RUN/ --daq DIR/daq.lvm.
 
     The emulated card interprets the card language (the parser of ytgen check). It runs the six
     axes through the servo model with platform loads, and answers unknown commands with '?'.
@@ -640,6 +644,10 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
 
     if use_pty == (tcp is not None):
         raise click.UsageError("give exactly one of --pty or --tcp HOST:PORT")
+    if daq_out is not None:
+        from yterm_gen.tables import check_output_folder
+
+        check_output_folder(daq_out)
     model = build_model({"servo": "0" if no_servo else "1", "state": state})
     if daq_out is not None:
         model.truth_every = 1
@@ -653,8 +661,32 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
         except (ValueError, OSError) as exc:
             raise YtgenError(f"--tcp {tcp}: cannot listen ({exc})") from None
         click.echo(f"socket://{transport.address[0]}:{transport.address[1]}")
+    import signal
+
+    def stop(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
     with contextlib.suppress(KeyboardInterrupt):
         transport.serve()
+    if daq_out is not None:
+        _write_daq_out(model, daq_out)
+
+
+def _write_daq_out(model: Any, folder: Path) -> None:
+    """The emulated run's ground truth and the DAQ file the lab would have recorded, into ``folder``."""
+    from yterm_gen.daq_config import default_daq_path, load_daq
+    from yterm_gen.emulator.daq import daq_samples, lvm_text, run_truth, truth_csv
+    from yterm_gen.platform import load_platform
+    from yterm_gen.tables import staged_outputs
+
+    daq = load_daq(default_daq_path())
+    truth = run_truth(model, load_platform(default_platform_path()), daq.imu_position_m)
+    t, volts = daq_samples(truth, daq)
+    with staged_outputs(folder) as stage:
+        (stage / "truth.csv").write_text(truth_csv(truth))
+        (stage / "daq.lvm").write_text(lvm_text(t, volts, daq.rate_hz))
+    click.echo(f"-> {folder}/truth.csv, daq.lvm ({truth.time_s.size} card samples)", err=True)
 
 
 @main.command("upload")
