@@ -92,7 +92,7 @@ def test_ci_runs_exactly_the_readme_commands() -> None:
     readme, ci = ROOT / "README.md", ROOT / ".ci" / "run"
     if not (readme.exists() and ci.exists()):
         pytest.skip("not in a checkout (the installed-wheel run)")
-    blocks = re.findall(r"```sh\n(.*?)\n```", readme.read_text(), re.S)[:2]
+    blocks = re.findall(r"```sh\n(.*?)\n```", readme.read_text(), re.DOTALL)[:2]
     assert len(blocks) == 2 and all("python3 -m venv .venv" in b for b in blocks)
     lines = ci.read_text().splitlines()
     for b in blocks:
