@@ -138,6 +138,9 @@ def test_cli_report_is_complete_and_deterministic(tm1_run, tmp_path: Path) -> No
     assert run["alignment"]["missing"] == 0 and run["log"]["corrupted"] == 0
     header = (tmp_path / "a" / "actuators.csv").read_text().splitlines()[2]
     assert header.startswith("time (s),leg1 measured (counts)") and "following error (m)" in header
+    # Sensor-states carry the vestibular model's unit (spikes/s for the default afferent model).
+    states = next(ln for ln in (tmp_path / "a" / "sensor_states.csv").read_text().splitlines() if ln.startswith("time"))
+    assert "oto_x reference (spikes/s)" in states and "(1)" not in states
     assert (tmp_path / "a" / "index.html").read_text().count("<img") == 4
 
 

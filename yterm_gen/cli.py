@@ -482,8 +482,10 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         click.echo(line)
     for w in result.warnings + result.card_warnings:
         click.echo(f"warning: {w}", err=True)
-    click.echo(f"-> {output}/" + ", ".join([f"{result.name}.dmc"] + [f[len(result.name):] for f in result.files
-                                                                    if f != f"{result.name}.dmc"]))
+    written = [f"{result.name}.dmc"] + [f[len(result.name):] for f in result.files if f != f"{result.name}.dmc"]
+    if report and result.report_html is not None:
+        written.append(".report.html")
+    click.echo(f"-> {output}/" + ", ".join(written))
 
 
 @main.command("check")

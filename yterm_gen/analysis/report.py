@@ -43,8 +43,10 @@ def csv_files(res: RunAnalysis) -> dict[str, str]:
     out["head_motion.csv"] = format_columns(heads, cols, ["%.3f"] + ["%.6f"] * (len(cols) - 1),
                                             ["ytgen analyze: motion at the head, head axes, low-pass filtered"])
     if res.s_ref is not None:
+        from yterm_gen.cueing_config import load_vestibular
+
         cols, heads = [res.grid_s], ["time (s)"]
-        unit = "1"
+        unit = load_vestibular(res.inputs.manifest["cueing"]["vestibular_model"]).output_unit
         for name, s in [("reference", res.s_ref), *res.states.items()]:
             heads += [f"{ch} {name} ({unit})" for ch in CHANNELS]
             cols += list(s.T)

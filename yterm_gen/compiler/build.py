@@ -53,14 +53,24 @@ from yterm_gen.trajectories import is_length_table, is_pose_table, poses_from_ta
 FloatArray = NDArray[np.float64]
 
 
+def _bundled(what: str) -> Path:
+    from yterm_gen.card import default_card_path
+    from yterm_gen.compiler.gains import default_gains_path
+    from yterm_gen.resources import default_platform_path, resource_dir
+
+    return {"platform": default_platform_path, "card": default_card_path, "gains": default_gains_path,
+            "templates": lambda: resource_dir("templates")}[what]()
+
+
 @dataclass(frozen=True)
 class CompileOptions:
-    """Everything ``ytgen compile`` can be told (defaults compile the bundled example)."""
+    """Everything ``ytgen compile`` can be told (defaults: the bundled platform, card profile,
+    gains and templates)."""
 
-    platform_path: Path
-    card_path: Path
-    gains_path: Path
-    templates_dir: Path
+    platform_path: Path = field(default_factory=lambda: _bundled("platform"))
+    card_path: Path = field(default_factory=lambda: _bundled("card"))
+    gains_path: Path = field(default_factory=lambda: _bundled("gains"))
+    templates_dir: Path = field(default_factory=lambda: _bundled("templates"))
     algorithm: str = "ssc"
     cueing_params: Path | None = None
     stroke_use: float | None = None

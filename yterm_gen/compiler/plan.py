@@ -179,19 +179,19 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
         if strategy == "stream":
             if stream_ok:
                 return LogPlan("stream", req.fields, req.period_s, columns, 0, rate, chars, 0, [],
-                               2 + math.ceil(n_sig / 3), f"stream fits: {stream_why}", rejected)
+                               2 + math.ceil(n_sig / 3), "fits: " + stream_why.split(": ", 1)[1], rejected)
             rejected.append(stream_why)
         elif strategy == "arrays":
             if arrays_ok:
                 names = ["YT"] + [f"Y{FIELDS[f][1]}{i + 1}" for f in req.fields for i in range(len(axes))]
                 return LogPlan("arrays", req.fields, req.period_s, columns, samples, 0.0, 0, elements, names,
-                               n_arrays + 3, f"arrays fit: {arrays_why}", rejected)
+                               n_arrays + 3, "fit: " + arrays_why.split(": ", 1)[1], rejected)
             rejected.append(arrays_why)
         elif strategy == "record":
             if record_ok:
                 names = [f"Y{FIELDS[f][1]}{i + 1}" for f in req.fields for i in range(len(axes))]
                 return LogPlan("record", req.fields, rec_period, columns[1:], rec_samples, 0.0, 0,
-                               n_sig * rec_samples, names, 0, f"record fits: {record_why}", rejected)
+                               n_sig * rec_samples, names, 0, "fits: " + record_why.split(": ", 1)[1], rejected)
             rejected.append(record_why)
     raise FitError("logging of " + ", ".join(req.fields) + f" every {req.period_s * 1000:.0f} ms does not fit: "
                    + "; ".join(rejected) + "; log fewer fields (--log err@50ms), a longer period, or raise --baud")

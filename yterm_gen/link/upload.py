@@ -125,9 +125,10 @@ def verify(client: CardClient, lines: list[str]) -> None:
     held = listing(client, sum(len(ln) + 8 for ln in lines))
     for i, (sent, got) in enumerate(zip(lines, held, strict=False), start=1):
         if sent.strip() != got.strip():
-            raise CardLinkError(f"verification failed at line {i}: sent {sent!r}, the card holds {got!r}")
+            raise CardLinkError(f"verification failed at line {i}: the program file has {sent!r}, the card holds "
+                                f"{got!r}")
     if len(held) != len(lines):
-        raise CardLinkError(f"verification failed: sent {len(lines)} lines, the card holds {len(held)}")
+        raise CardLinkError(f"verification failed: the program file has {len(lines)} lines, the card holds {len(held)}")
 
 
 def upload(client: CardClient, text: str, *, threads: int = 4, pause_s: float = 0.0,
