@@ -256,3 +256,39 @@ def test_upload_refuses_with_the_platform_lifted(surge) -> None:  # type: ignore
     with pytest.raises(CardLinkError, match="not on its park"):
         upload(c, surge.files["surge-step.dmc"].decode("ascii"), park=surge.manifest["park"])
     assert all(model.axes[a].servo_on for a in "ABCDEF")  # still holding: nothing was dropped
+
+
+def test_homing_fails_and_holds_when_a_leg_is_not_on_its_stop() -> None:
+    """A leg held above its stop (no load here to sink it) follows the probe: nothing is defined."""
+    from helpers import homing_compiled
+
+    model = build_model({"servo": "1", "load": "0"})
+    ax = model.axes["A"]
+    ax.sim.angle += 20000 / model.counts_per_rad  # leg 1, 25 mm above its stop
+    shared_models["hf"] = model
+    c = CardClient(open_port("ytsim://?id=hf", 19200), timeout=1.0)
+    res = homing_compiled()
+    upload(c, res.files["home.dmc"].decode("ascii"))
+    for command in res.manifest["before_servo"]:
+        c.send(command)
+    c.send("SH ABCDEF")
+    c.send("XQ #HOME")
+    assert run_until(model, c, [b"YTGEN HOLDING", b"YTGEN HOMED"], seconds=10.0) == b"YTGEN HOLDING"
+    assert b"YTGEN HOME FAILED" in c.unsolicited
+    # No DP: no register reads the homed value of the stops (leg 1 moved the 1 mm probe, freely).
+    assert all(abs(model.axes[a].register() - 100000) > 50000 for a in "ABCDEF")
+    assert c.query_number("MG YHOMED") == 0 and all(model.axes[a].servo_on for a in "ABCDEF")  # holding
+
+
+def test_a_stop_on_an_unhomed_card_holds_instead_of_moving(surge) -> None:  # type: ignore[no-untyped-def]
+    """Registers that no leg can read give the stop no way down: it holds, servos on."""
+    model = build_model({"servo": "1"})
+    shared_models["uh"] = model
+    c = CardClient(open_port("ytsim://?id=uh", 19200), timeout=1.0)
+    before = _true(model)
+    upload(c, surge.files["surge-step.dmc"].decode("ascii"), park=surge.manifest["park"])
+    c.send("SH ABCDEF")
+    c.send("YSTN=0;XQ #YSTOP,0")
+    assert run_until(model, c, [b"YTGEN HOLDING", b"YTGEN PARKED"], seconds=10.0) == b"YTGEN HOLDING"
+    model.tick(0.5)
+    assert np.abs(_true(model) - before).max() < 2.0 and all(model.axes[a].servo_on for a in "ABCDEF")
