@@ -60,9 +60,14 @@ class FKResult:
         return condition_2norm(self.scaled_jacobian)
 
     @property
+    def failed(self) -> NDArray[np.bool_]:
+        """Per sample: did not converge, is near-singular, or jumped."""
+        return ~self.converged | self.near_singular | self.jump
+
+    @property
     def failures(self) -> int:
         """Number of samples that did not converge, are near-singular, or jumped."""
-        return int(np.count_nonzero(~self.converged | self.near_singular | self.jump))
+        return int(np.count_nonzero(self.failed))
 
 
 def _check_lengths(lengths: FloatArray) -> FloatArray:

@@ -82,6 +82,13 @@ class Transcript:
 _HOMING: dict[str, object] = {}
 
 
+def parked(model, park) -> bool:  # type: ignore[no-untyped-def]
+    """Every motor off and every register within the manifest park's tolerance of its stop."""
+    regs = np.array([model.axes[a].register() for a in "ABCDEF"])
+    return (not any(model.axes[a].servo_on for a in "ABCDEF")
+            and bool(np.abs(regs - park["park"]).max() <= park["tolerance_counts"]))
+
+
 def homing_compiled(platform=None):  # type: ignore[no-untyped-def]
     """The homing program of a platform (the bundled one by default), compiled once per session."""
     from yterm_gen.card import default_card_path

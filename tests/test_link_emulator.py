@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import Transcript, homed_card, run_on_emulator, run_until
+from helpers import Transcript, homed_card, parked, run_on_emulator, run_until
 
 from yterm_gen.card import default_card_path, load_card_profile
 from yterm_gen.compiler.build import CompileOptions, compile_file
@@ -148,13 +148,6 @@ def _clock(c):  # type: ignore[no-untyped-def]
     return lambda: model.sample * model.dt
 
 
-def _parked(model, manifest) -> bool:  # type: ignore[no-untyped-def]
-    park = manifest["park"]
-    regs = np.array([model.axes[a].register() for a in "ABCDEF"])
-    return (not any(model.axes[a].servo_on for a in "ABCDEF")
-            and bool(np.abs(regs - park["park"]).max() <= park["tolerance_counts"]))
-
-
 def test_compile_upload_verify_run_collect() -> None:
     opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(),
                           resource_dir("templates"))
@@ -179,7 +172,7 @@ def test_compile_upload_verify_run_collect() -> None:
     toggles = sum(1 for (s0, v0), (s1, v1) in itertools.pairwise(log) if (v0 ^ v1) & 2)
     assert toggles >= len(res.manifest["sync"]["toggles"])
     # Landed: every leg rests on its stop, commanded the press past it, motors off.
-    assert _parked(model, res.manifest)
+    assert parked(model, res.manifest["park"])
     np.testing.assert_allclose([model.axes[a].commanded for a in "ABCDEF"], res.manifest["park"]["land_target"])
 
 
@@ -347,14 +340,14 @@ def test_arrays_strategy_uploads_verifies_and_runs(tmp_path) -> None:  # type: i
     download_arrays(c, names, cols)
     out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), timeout_s=60.0)
     assert out["status"] == "done", out["run"]
-    assert _parked(model, out["manifest"])
+    assert parked(model, out["manifest"]["park"])
     # Without the arrays on the card the program stops before anything moves, and stays parked.
     fresh, c2 = homed_card(card=str(card_file))
     upload(c2, (build / "surge-step.dmc").read_text(), park=park)
     c2.send("SH ABCDEF")
     c2.send("XQ #RUN")
     assert run_until(fresh, c2, [b"YTGEN PARKED"], seconds=20.0) == b"YTGEN PARKED"
-    assert b"YTGEN CMDERR" in c2.unsolicited and fresh.outputs == 0 and _parked(fresh, out["manifest"])
+    assert b"YTGEN CMDERR" in c2.unsolicited and fresh.outputs == 0 and parked(fresh, out["manifest"]["park"])
     # A card whose arrays were changed is refused before anything moves.
     c.send("QA[0]=999")
     with pytest.raises(CardLinkError, match="array verification failed at QA\\[0\\]"):
@@ -441,7 +434,7 @@ def test_a_fault_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # typ
     # The card stopped, lowered the platform and turned the motors off only on the park; the record
     # says what the card reports, and the host sent nothing itself.
     assert out["run"]["stop"] == ["the card reports YTGEN PARKED", "no axis moving; every leg on its park; motors off"]
-    assert _parked(model, res.manifest) and not model.contour_axes
+    assert parked(model, res.manifest["park"]) and not model.contour_axes
     assert max(np.array([t for _, _, t in model.truth]).max(axis=0) - res.manifest["park"]["park"]) > 4000  # it had lifted
 
 
@@ -464,7 +457,7 @@ def test_ctrl_c_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # type
     assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGINT"
     assert out["run"]["stop"] == ["sent ST, XQ #YSTOP,0", "the card reports YTGEN PARKED",
                                   "no axis moving; every leg on its park; motors off"]
-    assert _parked(model, res.manifest) and not model.contour_axes
+    assert parked(model, res.manifest["park"]) and not model.contour_axes
     # The way down is slow: after the stop no leg moved faster than the descent speed allows.
     speeds = _leg_speeds(model)
     after = [i for i, (s, _, _) in enumerate(model.truth) if s > stop_at[0] + 300]

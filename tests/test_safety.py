@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import homed_card, run_until
+from helpers import homed_card, parked, run_until
 
 from yterm_gen.card import default_card_path
 from yterm_gen.cli import main
@@ -45,12 +45,6 @@ def surge():  # type: ignore[no-untyped-def]
 
 def _true(model) -> np.ndarray:  # type: ignore[no-untyped-def]
     return np.array([model.axes[a].true_counts(model.counts_per_rad) for a in "ABCDEF"])
-
-
-def _parked(model, park) -> bool:  # type: ignore[no-untyped-def]
-    regs = np.array([model.axes[a].register() for a in "ABCDEF"])
-    return (not any(model.axes[a].servo_on for a in "ABCDEF")
-            and bool(np.abs(regs - park["park"]).max() <= park["tolerance_counts"]))
 
 
 # -- upload ------------------------------------------------------------------------------------
@@ -184,7 +178,7 @@ def _wait_for_contour(model, proc, seconds: float = 30.0) -> None:  # type: igno
 
 def _wait_parked(model, park, seconds: float = 30.0) -> None:  # type: ignore[no-untyped-def]
     end = time.monotonic() + seconds
-    while not _parked(model, park) and time.monotonic() < end:
+    while not parked(model, park) and time.monotonic() < end:
         time.sleep(0.05)
 
 
@@ -199,7 +193,7 @@ def test_a_signal_to_ytgen_run_stops_lowers_and_parks(build: Path, tmp_path: Pat
         assert proc.returncode == 1, out + err
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
         assert "interrupted" in err and "YTGEN PARKED" in err and "motors off" in err, err
-        assert _parked(model, park) and lifted.max() > 4000  # it had lifted; it is down
+        assert parked(model, park) and lifted.max() > 4000  # it had lifted; it is down
         record = json.loads((tmp_path / "run" / "run.json").read_text())
         assert record["status"] == "interrupted" and record["signal"] == signal.Signals(sig).name
 
@@ -213,7 +207,7 @@ def test_a_cut_link_ends_in_the_card_watchdogs_stop(build: Path, tmp_path: Path)
         assert proc.returncode == 1 and "Traceback" not in err, out + err
         assert "could not be sent" in err and "watchdog" in err, err  # says what happened, not what it tried
         _wait_parked(model, park)
-        assert _parked(model, park)
+        assert parked(model, park)
         assert b"YTGEN WATCHDOG" in model.printed
 
 
@@ -228,7 +222,7 @@ def test_a_flooding_card_cannot_hold_off_the_deadline(build: Path, tmp_path: Pat
         assert proc.returncode == 1 and "Traceback" not in err, out + err
         assert took < 40.0 + park["stop_s"] + 30.0
         _wait_parked(model, park)
-        assert _parked(model, park)  # the stop reached the card through the noise
+        assert parked(model, park)  # the stop reached the card through the noise
 
 
 # -- link deadlines and resynchronisation --------------------------------------------------------

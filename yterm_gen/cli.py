@@ -199,7 +199,7 @@ def kinematics_fk(lengths: Path, output: Path, platform_path: Path | None, cold:
     if result.failures:
         import numpy as np
 
-        k = int(np.flatnonzero(~result.converged | result.near_singular | result.jump)[0])
+        k = int(np.flatnonzero(result.failed)[0])
         raise YtgenError(f"{lengths}: {result.failures} samples did not converge, are near-singular or jumped, the "
                          f"first at t = {t[k]:.4f} s (residual {result.residual_m[k]:.2e} m); nothing was written")
     atomic_write(output, fk_csv(plat, t, result))

@@ -23,14 +23,13 @@ from yterm_gen.compiler.assemble import (
     annotated_text,
     card_text,
     fill,
-    fmt_number,
     load_templates,
     pack,
 )
 from yterm_gen.compiler.edges import Edges, rest_at_edges
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
-from yterm_gen.compiler.park import park_counts, park_manifest, park_values
+from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis
 from yterm_gen.compiler.plan import (
     FIELDS,
     TIME_FORMAT,
@@ -179,7 +178,7 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
         fk = forward_kinematics_trajectory(lengths, platform.geometry, time_s=t,
                                            speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
         if fk.failures:
-            k = int(np.flatnonzero(~fk.converged | fk.near_singular | fk.jump)[0])
+            k = int(np.flatnonzero(fk.failed)[0])
             raise InputError(f"{path}: line {table.line_of(k)}: leg lengths have no regular pose (direct "
                              f"kinematics residual {fk.residual_m[k]:.2e} m)")
         return Trajectory("leg lengths", t - t[0], fk.poses, lengths, None)
@@ -188,13 +187,22 @@ def _load_input(path: Path, opts: CompileOptions, platform: Platform) -> Traject
                      + ", ".join(f"{n} ({u})" for n, u in zip(table.names, table.units, strict=True)))
 
 
+def _first_outside(L: FloatArray, g: Any) -> tuple[int, int] | None:
+    """(sample, leg) of the first leg length outside the usable stroke (or not finite), if any."""
+    bad = ~np.isfinite(L) | (L < g.usable_min_m) | (L > g.usable_max_m)
+    if not bad.any():
+        return None
+    k, leg = np.argwhere(bad)[0]
+    return int(k), int(leg)
+
+
 def _check_stroke_first(path: Path, traj: Trajectory, platform: Platform) -> None:
     """The input's own samples inside the usable stroke: refused at once, before any 1 ms work."""
     g = platform.geometry
     L = traj.lengths if traj.lengths is not None else leg_lengths(traj.poses, g)
-    bad = ~np.isfinite(L) | (L < g.usable_min_m) | (L > g.usable_max_m)
-    if bad.any():
-        k, leg = (int(v) for v in np.argwhere(bad)[0])
+    first = _first_outside(L, g)
+    if first is not None:
+        k, leg = first
         side = "too long" if L[k, leg] > g.usable_max_m else "too short"
         raise LimitError(f"{path}: stroke ({side}) limit exceeded on leg {leg + 1} at t = {traj.time_s[k]:.3f} s: "
                          f"{L[k, leg]:.4f} m outside the usable stroke {g.usable_min_m:.4f}..{g.usable_max_m:.4f} m; "
@@ -210,9 +218,9 @@ def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
     if traj.lengths is not None:
         t, lengths, edges = rest_at_edges(traj.time_s, traj.lengths, lambda x: x, accel_m_s2=opts.edge_accel_m_s2)
         poses = traj.poses
-        out_of = (lengths < g.usable_min_m) | (lengths > g.usable_max_m)
-        if out_of.any():
-            k, leg = (int(v) for v in np.argwhere(out_of)[0])
+        first = _first_outside(lengths, g)
+        if first is not None:
+            k, leg = first
             where = "lead-in" if t[k] < traj.time_s[0] else "run-out"
             raise LimitError(f"{path}: the {where} that brings the legs {'from' if where == 'lead-in' else 'to'} rest "
                              f"takes leg {leg + 1} to {lengths[k, leg]:.4f} m at t = {t[k] - t[0]:.3f} s, outside the "
@@ -234,16 +242,6 @@ def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
 
 def _round(a: FloatArray, digits: int) -> list[Any]:
     return np.round(np.asarray(a, dtype=np.float64), digits).tolist()
-
-
-def _positional(values: dict[str, str], profile_axes: list[str]) -> str:
-    used = [i for i, a in enumerate(profile_axes) if a in values]
-    last = max(used)
-    return ",".join(values.get(a, "") for a in profile_axes[: last + 1])
-
-
-def _per_axis(platform: Platform, profile: CardProfile, per_leg: list[str]) -> str:
-    return _positional(dict(zip(platform.card_axes, per_leg, strict=True)), profile["servo.axes"])
 
 
 class _Fail:
@@ -297,7 +295,6 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     g = platform.geometry
     t_ms = np.arange(0.0, traj.time_s[-1] + 0.5 * sp, sp)
     t_ms = t_ms[t_ms <= traj.time_s[-1] + 1e-12]
-    poses_ms = pchip(traj.time_s, traj.poses, t_ms)
     if traj.lengths is not None:
         # What the card plays is the 1 ms leg trajectory: its poses (direct kinematics, warm-started
         # along the trajectory) are what the checks see, as for a pose input.
@@ -305,11 +302,12 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         fk_ms = forward_kinematics_trajectory(lengths_ms, g, time_s=t_ms,
                                               speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
         if fk_ms.failures:
-            k = int(np.flatnonzero(~fk_ms.converged | fk_ms.near_singular | fk_ms.jump)[0])
+            k = int(np.flatnonzero(fk_ms.failed)[0])
             raise InputError(f"{path}: the interpolated leg lengths at t = {t_ms[k]:.3f} s have no regular pose "
                              f"(direct kinematics residual {fk_ms.residual_m[k]:.2e} m)")
         check_t, check_p = t_ms, fk_ms.poses
     else:
+        poses_ms = pchip(traj.time_s, traj.poses, t_ms)
         lengths_ms = leg_lengths(poses_ms, g)
         check_t, check_p = t_ms, poses_ms
     report = check_trajectory(check_t, check_p, g, platform.actuator, platform.joints, platform.moving_body("max"))
@@ -649,7 +647,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     axes = "".join(axes_used)
 
     def per(vals: list[Any]) -> str:
-        return _per_axis(platform, profile, [fmt_number(v) for v in vals])
+        return per_axis(platform, profile, vals)
 
     contour: list[str] = []
     toggles = {i: s for i, _, s in sync.toggles}

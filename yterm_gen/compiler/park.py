@@ -32,6 +32,16 @@ SETTLE_MS = 300
 NO_LIMIT = 2147483647
 
 
+def per_axis(platform: Platform, profile: CardProfile, per_leg: list[Any]) -> str:
+    """Positional arguments of a per-axis command: each leg's value at its card axis, numbers
+    formatted for the card (text, such as a variable name, as it is), empty fields for axes
+    without a leg, nothing after the last leg's axis."""
+    wanted = dict(zip(platform.card_axes, [v if isinstance(v, str) else fmt_number(v) for v in per_leg], strict=True))
+    axes = profile["servo.axes"]
+    last = max(i for i, a in enumerate(axes) if a in wanted)
+    return ",".join(wanted.get(a, "") for a in axes[: last + 1])
+
+
 def home_key(platform: Platform) -> int:
     """The homed flag's value: derived from the encoder definition and the wiring.
 
@@ -71,10 +81,7 @@ def park_values(platform: Platform, profile: CardProfile, gains: Gains, tl: floa
     cpm = enc.counts_per_m
 
     def per(vals: list[Any]) -> str:
-        wanted = dict(zip(platform.card_axes, [fmt_number(v) if not isinstance(v, str) else v for v in vals],
-                          strict=True))
-        used = [i for i, a in enumerate(profile["servo.axes"]) if a in wanted]
-        return ",".join(wanted.get(a, "") for a in profile["servo.axes"][: max(used) + 1])
+        return per_axis(platform, profile, vals)
 
     pc = park_counts(platform)
     stop, zone, land = (np.asarray(pc[k]) for k in ("park", "zone_top", "land_target"))
@@ -192,14 +199,13 @@ def homing_files(name: str, text: str, lines: list[Line], version: int, platform
     """Program, annotated twin and manifest of a homing program."""
     program = text.encode("ascii")
     g = platform.geometry
-    values_fl_none = ",".join([str(NO_LIMIT)] * 6)
-    values_bl_none = ",".join([str(-NO_LIMIT)] * 6)
     probe_s = platform.park.press_m / platform.park.landing_speed_m_s + SETTLE_MS * 1e-3
     manifest = {
         "schema": "ytgen-manifest/1", "kind": "homing", "ytgen_version": __version__, "name": name,
         "start_label": "#HOME", "end_message": "YTGEN HOMED",
         # Software limits left by an earlier program assume defined registers: off before SH.
-        "before_servo": [f"FL {values_fl_none}", f"BL {values_bl_none}"],
+        "before_servo": [f"FL {per_axis(platform, profile, [NO_LIMIT] * 6)}",
+                         f"BL {per_axis(platform, profile, [-NO_LIMIT] * 6)}"],
         "program": {"file": f"{name}.dmc", "sha256": hashlib.sha256(program).hexdigest(), "version": version,
                     "lines": program.count(b"\r"), "bytes": len(program), "lint_findings": 0},
         "platform": {"name": platform.name, "file": platform.path.name, "sha256": platform.sha256,

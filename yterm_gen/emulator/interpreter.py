@@ -435,6 +435,10 @@ class Interpreter:
             ax.target = ax.commanded
             ax.velocity = 0.0
             ax.in_contour = False
+        self._contour_ended()
+
+    def _contour_ended(self) -> None:
+        """Once no axis is in contour mode, the contour's buffer and state go."""
         if not any(ax.in_contour for ax in self.axes.values()):
             self.contour_queue.clear()  # type: ignore[attr-defined]
             self.segment = None
@@ -459,11 +463,7 @@ class Interpreter:
                 ax.profiling = False
                 ax.target = ax.commanded
                 ax.velocity = 0.0
-        if not any(ax.in_contour for ax in self.axes.values()):
-            self.contour_queue.clear()  # type: ignore[attr-defined]
-            self.segment = None
-            self.contour_axes = ""
-            self.contour_exit_pending = False
+        self._contour_ended()
         return True
 
     def _contour_speeds(self) -> dict[str, float]:

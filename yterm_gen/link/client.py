@@ -166,7 +166,7 @@ class CardClient:
         Quiet is counted in empty reads of the port's own timeout, not in wall time, so that it
         means the same on a real line and on the emulator's virtual clock.
         """
-        got = bytearray(self._pending)
+        got = bytearray(self._route(self._pending))
         self._pending.clear()
         empty = 0
         for _ in range(max_reads):
@@ -176,11 +176,7 @@ class CardClient:
                 raise CardLinkError(f"read failed: {exc}") from None
             if chunk:
                 log.debug("RX %r (drained)", chunk)
-                for b in chunk:
-                    if b & 0x80:
-                        self._unsolicited(bytes([b & 0x7F]))
-                    else:
-                        got.append(b)
+                got += self._route(chunk)
                 empty = 0
             else:
                 empty += 1
@@ -191,13 +187,18 @@ class CardClient:
     def stray(self) -> bytes:
         """Reply bytes already waiting, without blocking (program output goes to :attr:`unsolicited`)."""
         self._fill()
+        got = self._route(self._pending)
+        self._pending.clear()
+        return got
+
+    def _route(self, data: bytes | bytearray) -> bytes:
+        """The reply bytes of ``data``; bytes with the MSB set (program output) go to :attr:`unsolicited`."""
         got = bytearray()
-        for b in self._pending:
+        for b in data:
             if b & 0x80:
                 self._unsolicited(bytes([b & 0x7F]))
             else:
                 got.append(b)
-        self._pending.clear()
         return bytes(got)
 
     def mark_stale(self) -> None:

@@ -26,7 +26,7 @@ from typing import Any
 
 from yterm_gen.errors import InputError, YtgenError
 from yterm_gen.link.client import CardClient
-from yterm_gen.link.upload import program_lines, verify
+from yterm_gen.link.upload import away_from_park, program_lines, verify
 
 #: What the card prints when it detects a fault; its own stop follows.
 FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG", "YTGEN HOME FAILED")
@@ -47,43 +47,37 @@ class Interrupted(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def stop_signals() -> Iterator[None]:
-    """SIGTERM and SIGHUP stop the run like Ctrl-C (main thread only; elsewhere a no-op)."""
+def _signals(signals: tuple[signal.Signals, ...], handler: Callable[[int, object], None]) -> Iterator[None]:
+    """``handler`` for these signals while the block runs (main thread only; elsewhere a no-op)."""
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    old = {sig: signal.signal(sig, handler) for sig in signals}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def stop_signals() -> contextlib.AbstractContextManager[None]:
+    """SIGTERM and SIGHUP stop the run like Ctrl-C (main thread only; elsewhere a no-op)."""
 
     def handler(signum: int, _frame: object) -> None:
         raise Interrupted(signal.Signals(signum).name)
 
-    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
+    return _signals((signal.SIGTERM, signal.SIGHUP), handler)
 
 
-@contextlib.contextmanager
-def _shielded(record: dict[str, Any]) -> Iterator[None]:
+def _shielded(record: dict[str, Any]) -> contextlib.AbstractContextManager[None]:
     """While the host stops the card, further signals are noted, never obeyed halfway."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
 
     def note(signum: int, _frame: object) -> None:
         record.setdefault("signals_during_stop", []).append(signal.Signals(signum).name)
 
-    old = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
+    return _signals((signal.SIGINT, signal.SIGTERM, signal.SIGHUP), note)
 
 
 class RunError(YtgenError):
@@ -153,12 +147,9 @@ def _axes(manifest: dict[str, Any]) -> str:
 def card_state(client: CardClient, manifest: dict[str, Any]) -> dict[str, Any]:
     """Motion flags, motors and registers as the card reports them, against the manifest's park."""
     axes = _axes(manifest)
-    park = manifest["park"]
     moving = [a for a in axes if client.query_number(f"MG _BG{a}") != 0]
     off = [a for a in axes if client.query_number(f"MG _MO{a}") != 0]
-    pos = [int(client.query_number(f"MG _TP{a}")) for a in axes]
-    away = [f"{a} {p - q:+d}" for a, p, q in zip(axes, pos, park["park"], strict=True)
-            if abs(p - q) > park["tolerance_counts"]]
+    pos, away = away_from_park(client, axes, manifest["park"])
     return {"moving": "".join(moving), "motors_off": "".join(off), "positions": pos, "parked": not away,
             "away_from_park": away}
 

@@ -24,13 +24,31 @@ def program_lines(text: str) -> list[str]:
     return [ln for ln in text.replace("\r\n", "\r").replace("\n", "\r").split("\r") if ln.strip()]
 
 
-def halt(client: CardClient, threads: int) -> None:
-    """Close any half-finished download, echo off, halt every thread and stop all motion."""
+def close_download(client: CardClient) -> None:
+    """Close any half-finished download and turn echo off."""
     client.write(b"\\\r")
     client.drain()  # the backslash answers '?' (or ':' mid-download); wait until the line is quiet
     client.send("EO0")
+
+
+def halt_threads(client: CardClient, threads: int) -> None:
+    """Halt every thread and stop all motion."""
     client.send(";".join(f"HX{n}" for n in range(threads)))
     client.send("ST")
+
+
+def halt(client: CardClient, threads: int) -> None:
+    """Close any half-finished download, echo off, halt every thread and stop all motion."""
+    close_download(client)
+    halt_threads(client, threads)
+
+
+def away_from_park(client: CardClient, axes: str, park: dict[str, Any]) -> tuple[list[int], list[str]]:
+    """Every leg's register, and ``"<axis> <counts from park>"`` for each leg off its park."""
+    pos = [int(client.query_number(f"MG _TP{a}")) for a in axes]
+    away = [f"{a} {p - q:+d}" for a, p, q in zip(axes, pos, park["park"], strict=True)
+            if abs(p - q) > park["tolerance_counts"]]
+    return pos, away
 
 
 def motors_off_for_download(client: CardClient, axes: str, park: dict[str, Any] | None) -> str:
@@ -45,9 +63,7 @@ def motors_off_for_download(client: CardClient, axes: str, park: dict[str, Any] 
     if park is None:
         raise CardLinkError(f"motors {''.join(on)} are on and this program has no manifest to say where the park "
                             "is; park the platform (its motors off on the stops) before uploading; nothing was sent")
-    pos = [int(client.query_number(f"MG _TP{a}")) for a in axes]
-    away = [f"{a} {p - q:+d}" for a, p, q in zip(axes, pos, park["park"], strict=True)
-            if abs(p - q) > park["tolerance_counts"]]
+    _, away = away_from_park(client, axes, park)
     if away:
         raise CardLinkError("motors " + "".join(on) + " are on and the platform is not on its park (counts from it: "
                             + ", ".join(away) + "); a download needs the motors off, which would drop it; stop "
@@ -162,11 +178,9 @@ def upload(client: CardClient, text: str, *, threads: int = 4, pause_s: float = 
         Lines downloaded and verified.
     """
     lines = program_lines(text)
-    client.write(b"\\\r")
-    client.drain()
-    client.send("EO0")
+    close_download(client)
     motors_off_for_download(client, axes, park)
-    halt(client, threads)
+    halt_threads(client, threads)
     try:
         download(client, lines, pause_s=pause_s, progress=progress)
         verify(client, lines)
