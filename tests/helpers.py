@@ -218,7 +218,8 @@ def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1
     if res.manifest["logging"]["strategy"] in ("arrays", "record"):
         from yterm_gen.link.run import _collect_arrays
 
-        (folder / "arrays.csv").write_text(_collect_arrays(c, res.manifest["logging"]))
+        (folder / "arrays.csv").write_text(_collect_arrays(c, res.manifest["logging"],
+                                                            res.manifest["card_profile"]["torque_unit"]))
     (folder / "manifest.json").write_text(json.dumps(res.manifest, indent=2, sort_keys=True) + "\n")
     (folder / "run.json").write_text(json.dumps({"schema": "ytgen-run/1", "status": "done",
                                                   "program_sha256": res.manifest["program"]["sha256"]}) + "\n")

@@ -49,11 +49,12 @@ def motion_path(source: str | Path) -> Path:
     raise InputError(f"{source}: no such file, nor a bundled motion ({', '.join(names)})")
 
 
-def _platform(platform: str | Path | None) -> Platform:
+def _platform(platform: str | Path | None, servo: str | Path | None = None) -> Platform:
     from yterm_gen.platform import load_platform
     from yterm_gen.resources import default_platform_path
 
-    return load_platform(Path(platform) if platform is not None else default_platform_path())
+    return load_platform(Path(platform) if platform is not None else default_platform_path(),
+                         servo=Path(servo) if servo is not None else None)
 
 
 def _frame(text: str) -> pd.DataFrame:
@@ -159,7 +160,7 @@ def simulation_config(*, model: str = "afferent-ym", margins: str = "preset", ra
                       stroke_use: float | None = None, head_offset_m: Sequence[float] = (0.0, 0.0, 0.0),
                       rotation_centre_m: Sequence[float] = (0.0, 0.0, 0.0), alpha: float = 2.0, beta: float = 2.0,
                       cueing_params: dict[str, Path | None] | None = None, platform_model: bool = False,
-                      gains: str | Path | None = None) -> SimulationConfig:
+                      gains: str | Path | None = None, servo: str | Path | None = None) -> SimulationConfig:
     """The settings of a simulation (see :func:`simulate` for each)."""
     import numpy as np
 
@@ -171,7 +172,8 @@ def simulation_config(*, model: str = "afferent-ym", margins: str = "preset", ra
     return SimulationConfig(rate_hz, vm, mo, mc, margins, np.asarray(head_offset_m, dtype=float),
                             np.asarray(rotation_centre_m, dtype=float), stroke_use, alpha, beta,
                             dict(cueing_params or {}), platform_model,
-                            gains_path=Path(gains) if gains is not None else None)
+                            gains_path=Path(gains) if gains is not None else None,
+                            servo_path=Path(servo) if servo is not None else None)
 
 
 def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("cwa", "ssc"), *,
@@ -180,7 +182,7 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
              rotation_centre_m: Sequence[float] = (0.0, 0.0, 0.0), cueing_params: dict[str, Path | None] | None = None,
              platform_model: bool = False, gains: str | Path | None = None, alpha: float = 2.0, beta: float = 2.0,
              eval_models: Iterable[str] = (), platform: str | Path | None = None,
-             progress: Callable[[str, float], None] | None = None) -> Simulation:
+             progress: Callable[[str, float], None] | None = None, servo: str | Path | None = None) -> Simulation:
     """Run cueing algorithms on a vehicle motion and score them (``ytgen simulate``).
 
     Parameters
@@ -214,6 +216,9 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
         Platform file (default the bundled one).
     progress : callable, optional
         Called as ``progress(algorithm, fraction)``.
+    servo : str or Path, optional
+        Servo file (``ytgen identify``) over the platform file and card profile, for the
+        platform model.
 
     Returns
     -------
@@ -225,10 +230,11 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     from yterm_gen.simulate import cross_model, json_ready, summary, timings_doc
     from yterm_gen.simulate import simulate as run_simulation
 
-    plat = _platform(platform)
+    plat = _platform(platform, servo)
     config = simulation_config(model=model, margins=margins, rate_hz=rate_hz, stroke_use=stroke_use,
                                head_offset_m=head_offset_m, rotation_centre_m=rotation_centre_m, alpha=alpha,
-                               beta=beta, cueing_params=cueing_params, platform_model=platform_model, gains=gains)
+                               beta=beta, cueing_params=cueing_params, platform_model=platform_model, gains=gains,
+                               servo=servo)
     if isinstance(motion, VehicleMotion):
         vehicle, source = motion, Path(f"{motion.name}.csv")
     else:

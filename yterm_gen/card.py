@@ -49,7 +49,7 @@ FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "behaviour": {"contour_starved": (str, False), "contour_full": (str, False), "bg_in_contour": (bool, False),
                   "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False),
                   "stop_in_contour": (str, False), "xq_restarts_thread": (bool, False),
-                  "dl_keeps_variables": (bool, False)},
+                  "dl_keeps_variables": (bool, False), "record_after_update": (bool, False)},
 }
 
 #: Values a text fact may take (the emulator models each; commissioning tells them apart).
@@ -130,6 +130,16 @@ class CardProfile:
             if key not in entries:
                 raise KeyError(key)
             entries[key] = Limit(value, status, source)
+        return CardProfile(self.name, self.path, self.sha256, entries)
+
+    def with_fact(self, key: str, value: Any, status: str, source: str) -> CardProfile:
+        """A copy with one fact replaced (a servo file's gain scale, for instance)."""
+        if key not in self.entries:
+            raise ConfigError(f"{self.path}: no fact '{key}' to replace")
+        if status not in STATUSES:
+            raise ConfigError(f"{key}: status '{status}'; expected one of {', '.join(sorted(STATUSES))}")
+        entries = dict(self.entries)
+        entries[key] = Limit(value, status, source)
         return CardProfile(self.name, self.path, self.sha256, entries)
 
     def with_baud(self, baud: int) -> CardProfile:

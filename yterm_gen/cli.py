@@ -49,8 +49,16 @@ def _platform_option(func: Any) -> Any:
     )(func)
 
 
-def _load(platform_path: Path | None) -> Platform:
-    return load_platform(platform_path or default_platform_path())
+def _servo_option(func: Any) -> Any:
+    return click.option(
+        "--servo", "servo_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+        help="Servo file written by ytgen identify: its amplifier gain, delay, friction and the card's gain "
+             "scale replace the platform file's and card profile's estimates (docs/tune.md).",
+    )(func)
+
+
+def _load(platform_path: Path | None, servo_path: Path | None = None) -> Platform:
+    return load_platform(platform_path or default_platform_path(), servo=servo_path)
 
 
 class MotionPath(click.ParamType):
@@ -339,11 +347,12 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
 @click.option("--eval-model", "eval_models", multiple=True,
               help="Also score every algorithm with this vestibular model (repeatable): cross-model "
                    "evaluation, in summary.json under cross_model and in the report.")
+@_servo_option
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
              rotation_centre: tuple[float, float, float], cueing_params: tuple[Path, ...], cwa_params: Path | None,
              ssc_params: Path | None, mpc_params: Path | None, alpha: float, beta: float, platform_model: bool,
-             gains_path: Path | None, eval_models: tuple[str, ...]) -> None:
+             gains_path: Path | None, eval_models: tuple[str, ...], servo_path: Path | None) -> None:
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
@@ -361,7 +370,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
         head_offset_m=head_offset, rotation_centre_m=rotation_centre,
         cueing_params=_params_files(cueing_params, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params}),
         platform_model=platform_model, gains=gains_path, alpha=alpha, beta=beta, eval_models=eval_models,
-        platform=platform_path, progress=Progress("simulate").update)
+        platform=platform_path, progress=Progress("simulate").update, servo=servo_path)
     sim.write(output)
     doc, timings = sim.summary, sim.timings
     for w in doc["margin_warnings"]:
@@ -456,12 +465,20 @@ def _params_files(files: tuple[Path, ...], old: dict[str, Path | None]) -> dict[
               "defines every leg's register on its lower stop; see docs/safety.md.")
 @click.option("--watchdog", "watchdog_s", type=click.FloatRange(0.5, 60.0), default=2.0, show_default=True,
               help="Card watchdog [s]: without a heartbeat from the host for this long the card stops and parks.")
+@click.option("--identify", is_flag=True, help="Compile the commissioning excitation instead of a motion (no "
+              "MOTION): identify-leg<N>.dmc for each of --legs, each moving one leg a few mm while the card "
+              "records its position, error and torque; run them without a passenger, then ytgen identify "
+              "(docs/tune.md).")
+@click.option("--legs", "legs_spec", default="1,2,3,4,5,6", show_default=True,
+              help="With --identify: the legs to excite.")
+@_servo_option
 def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | None, card_path: Path | None,
                 gains_path: Path | None, templates_dir: Path | None, algorithm: str, cueing_params: Path | None,
                 stroke_use: float | None,
                 segment_ms: float | None, tolerance: float, log_spec: tuple[tuple[str, ...], float],
                 log_strategy: str, sync_bits: str, sync_period: float, baud: int | None, name: str | None,
-                data_strategy: str, report: bool, homing: bool, watchdog_s: float) -> None:
+                data_strategy: str, report: bool, homing: bool, watchdog_s: float, identify: bool, legs_spec: str,
+                servo_path: Path | None) -> None:
     """Compile a motion into an SMC-2000 program (YTerm command file) with manifest and budget.
 
     MOTION (a file, or a bundled motion's name) is recognised by its columns: a vehicle motion
@@ -471,7 +488,8 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
     ends, no comments), <name>.annotated.txt (the same with comments, for review),
     <name>.manifest.json and <name>.budget.txt, all at once or not at all. Refuses with exit
     code 3 a motion beyond the platform's limits, and with exit code 4 a program that does not
-    fit the card. With --homing, writes the homing program home.dmc (see docs/safety.md).
+    fit the card. With --homing, writes the homing program home.dmc (see docs/safety.md); with
+    --identify, the excitation programs identify-leg<N>.* (see docs/tune.md).
     """
     from yterm_gen.card import default_card_path
     from yterm_gen.compiler.build import CompileOptions, compile_file, compile_homing
@@ -495,10 +513,15 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         algorithm=algorithm, cueing_params=cueing_params, stroke_use=stroke_use, segment_ms=segment_ms, tolerance_counts=tolerance,
         log=LogRequest(fields, period or 0.05, log_strategy if fields else "none"),
         bit_run=bits[0], bit_sync=bits[1], sync_period_s=sync_period, baud=baud, name=name, report=report,
-        data_strategy=data_strategy, watchdog_s=watchdog_s,
+        data_strategy=data_strategy, watchdog_s=watchdog_s, servo_path=servo_path,
     )
     if homing and motion_file is not None:
         raise click.UsageError("--homing compiles the homing program: give no MOTION")
+    if identify:
+        if motion_file is not None or homing:
+            raise click.UsageError("--identify compiles the excitation programs: give no MOTION and no --homing")
+        _compile_identify(opts, legs_spec, output)
+        return
     source = motion_file or data_path("motions", "combined.csv")
     result = compile_homing(opts) if homing else compile_file(source, opts)
     result.write(output)
@@ -510,6 +533,73 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
     if report and result.report_html is not None:
         written.append(".report.html")
     click.echo(f"-> {output}/" + ", ".join(written))
+
+
+def _compile_identify(opts: Any, legs_spec: str, output: Path) -> None:
+    from yterm_gen.compiler.identify import compile_identify
+    from yterm_gen.tables import staged_outputs
+
+    try:
+        legs = tuple(int(v) for v in legs_spec.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected leg numbers such as 1,2,3, got {legs_spec!r}", param_hint="--legs") from None
+    if not legs or any(not 1 <= n <= 6 for n in legs) or len(set(legs)) != len(legs):
+        raise click.BadParameter(f"expected distinct leg numbers 1 to 6, got {legs_spec!r}", param_hint="--legs")
+    results = compile_identify(opts, legs)
+    with staged_outputs(output) as stage:
+        for result in results:
+            for fname, content in result.files.items():
+                (stage / fname).write_bytes(content)
+    for result in results:
+        for line in result.summary:
+            click.echo(line)
+    for w in results[0].card_warnings:
+        click.echo(f"warning: {w}", err=True)
+    click.echo(f"-> {output}/" + ", ".join(f"{r.name}.*" for r in results))
+
+
+@main.command("identify")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@_platform_option
+@click.option("--card", "card_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Card profile (default data/cards/smc2000.toml).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Servo file to write (for --servo of compile, tune, emulate, simulate).")
+def identify_cmd(runs: tuple[Path, ...], platform_path: Path | None, card_path: Path | None, output: Path) -> None:
+    """Fit the actuator model from excitation runs (ytgen compile --identify, then ytgen run).
+
+    RUNS are run folders (one per leg), or a folder holding them. For each leg: the card filter's
+    gain scale (from the holds), the amplifier constant with its unit decided, the effective
+    inertia, viscous and Coulomb friction and the loop delay (least squares on the torque
+    balance, 95 % intervals, residuals). Writes the servo file (the median over the legs, status
+    identified, and every leg's fit) all at once or not at all. Refuses a run without the
+    recorded fields or with too little excitation, saying what is missing. See docs/tune.md.
+    """
+    from yterm_gen.card import default_card_path, load_card_profile
+    from yterm_gen.errors import InputError
+    from yterm_gen.servo.identify import identify, servo_document
+    from yterm_gen.servo_file import servo_file_text
+    from yterm_gen.tables import atomic_write
+
+    folders: list[Path] = []
+    for run in runs:
+        if (run / "manifest.json").exists():
+            folders.append(run)
+        else:
+            found = sorted(p.parent for p in run.glob("*/manifest.json"))
+            if not found:
+                raise InputError(f"{run}: neither a run folder (manifest.json) nor a folder of run folders")
+            folders.extend(found)
+    plat = _load(platform_path)
+    profile = load_card_profile(card_path or default_card_path())
+    result = identify(folders, plat, profile)
+    doc = servo_document(result, plat, profile, folders)
+    header = [f"ytgen {__version__} identify: actuator model of {plat.name} from {len(folders)} excitation run(s).",
+              "Use it with --servo (compile, tune, emulate, simulate); docs/tune.md."]
+    atomic_write(output, servo_file_text(doc, header))
+    for line in result.lines:
+        click.echo(line, err=line.startswith("warning: "))
+    click.echo(f"-> {output}")
 
 
 @main.command("check")
@@ -565,10 +655,12 @@ def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arra
 @_platform_option
 @click.option("--card", "card_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Card profile (default data/cards/smc2000.toml).")
+@_servo_option
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Output folder.")
 def tune_cmd(gains_spec: str, mass_range: str, gamma: float, search: bool, weight: str, extra_delay: int,
-             hf_gain_max: float, platform_path: Path | None, card_path: Path | None, output: Path) -> None:
+             hf_gain_max: float, platform_path: Path | None, card_path: Path | None, servo_path: Path | None,
+             output: Path) -> None:
     """Robust PD tuning of the actuator loop (the thesis's chapter 2), in card units.
 
     Writes OUT/gains.toml (ready for ytgen compile --gains), OUT/summary.json and OUT/report.html
@@ -592,8 +684,11 @@ def tune_cmd(gains_spec: str, mass_range: str, gamma: float, search: bool, weigh
 
     if not (math.isfinite(kp) and math.isfinite(kd)) or kp <= 0 or kd < 0:
         raise click.BadParameter(f"KP must be a finite number > 0 and KD >= 0, got {gains_spec!r}", param_hint="--gains")
-    plat = _load(platform_path)
-    profile = load_card_profile(card_path or default_card_path())
+    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+
+    plat = _load(platform_path, servo_path)
+    profile = apply_to_profile(load_card_profile(card_path or default_card_path()),
+                               read_servo_file(servo_path) if servo_path else None)
     problem = CardGains(kp, kd).unit_problem(profile)
     if problem is not None:
         hint = "" if problem.kd is None else f"; give --gains {kp:g},{problem.kd:.4g}"
@@ -663,8 +758,14 @@ def _timeout_option(func: Any) -> Any:
 @_platform_option
 @click.option("--card", "card_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Card profile the emulated card follows (default data/cards/smc2000.toml).")
+@_servo_option
+@click.option("--load", "load_kind", type=click.Choice(["dynamic", "static", "none"]), default="dynamic",
+              show_default=True, help="Platform loads on the legs: inverse dynamics, the weight only, or none.")
+@click.option("--passenger", type=click.Choice(["none", "min", "nominal", "max"]), default="nominal",
+              show_default=True, help="Passenger case of the loads (none for a commissioning run).")
 def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, state: str,
-                daq_out: Path | None, platform_path: Path | None, card_path: Path | None) -> None:
+                daq_out: Path | None, platform_path: Path | None, card_path: Path | None,
+                servo_path: Path | None, load_kind: str, passenger: str) -> None:
     """Emulate the SMC-2000 (the bundled card profile and platform, or --card and --platform)
     until Ctrl-C or SIGTERM.
 
@@ -687,11 +788,13 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
         from yterm_gen.tables import check_output_folder
 
         check_output_folder(daq_out)
-    options = {"servo": "0" if no_servo else "1", "state": state}
+    options = {"servo": "0" if no_servo else "1", "state": state, "load": load_kind, "passenger": passenger}
     if platform_path is not None:
         options["platform"] = str(platform_path)
     if card_path is not None:
         options["card"] = str(card_path)
+    if servo_path is not None:
+        options["servo_file"] = str(servo_path)
     model = build_model(options)
     model.on_event = lambda text: click.echo(text, err=True)
     if daq_out is not None:

@@ -33,7 +33,7 @@ from yterm_gen.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 
-STATUSES = frozenset({"thesis", "datasheet", "derived", "measured", "estimate"})
+STATUSES = frozenset({"thesis", "datasheet", "derived", "measured", "identified", "estimate"})
 SCHEMA_ID = "ytgen-platform/1"
 
 SECTIONS: dict[str, dict[str, Field]] = {
@@ -82,6 +82,7 @@ SECTIONS: dict[str, dict[str, Field]] = {
         "input_range": Field("voltage"),
         "current_limit": Field("current", required=False),
         "bandwidth": Field("frequency", required=False),
+        "delay": Field("time", required=False),
     },
     "encoder": {
         "counts_per_rev": Field("counts_per_rev", kind="int"),
@@ -213,6 +214,11 @@ class Platform:
     amplifier_current_limit_a: float = math.inf
     #: The amplifier's current-loop bandwidth [Hz] (infinite, an ideal amplifier, unless given).
     amplifier_bandwidth_hz: float = math.inf
+    #: Delay from the card's DAC code to the motor torque, beyond the hold of one sample [s].
+    amplifier_delay_s: float = 0.0
+    #: The servo file (``ytgen identify``) applied over the platform file, if any.
+    servo_path: Path | None = None
+    servo_sha256: str | None = None
 
     def passenger(self, which: str = "nominal") -> RigidBody:
         """The passenger as a rigid body.
@@ -252,13 +258,16 @@ def _q(sections: dict[str, dict[str, Quantity]], key: str) -> Any:
     return sections[section][name].value
 
 
-def load_platform(path: Path) -> Platform:
+def load_platform(path: Path, servo: Path | None = None) -> Platform:
     """Load and validate a platform file.
 
     Parameters
     ----------
     path : Path
         TOML file in the format of docs/platform.md.
+    servo : Path, optional
+        A servo file (``ytgen identify``, docs/tune.md): its quantities replace the platform
+        file's (amplifier gain and delay, friction) before anything is derived from them.
 
     Returns
     -------
@@ -267,6 +276,15 @@ def load_platform(path: Path) -> Platform:
     """
     raw = read_toml(path)
     check_keys(raw, TOP_KEYS, "", path)
+    servo_sha = None
+    if servo is not None:
+        from yterm_gen.servo_file import read_servo_file
+
+        overlay = read_servo_file(servo)
+        servo_sha = overlay.sha256
+        for section, items in overlay.platform.items():
+            if isinstance(raw.get(section), dict):
+                raw[section] = {**raw[section], **items}
     if raw.get("schema") != SCHEMA_ID:
         raise ConfigError(f"{path}: key 'schema' must be \"{SCHEMA_ID}\", got {raw.get('schema')!r}")
     for key in ("name", "description"):
@@ -283,7 +301,12 @@ def load_platform(path: Path) -> Platform:
         if table is None:
             raise ConfigError(f"{path}: missing table '[{name}]'")
         sections[name] = parse_section(table, schema, name, path, STATUSES)
-    return _build(raw, sections, path)
+    plat = _build(raw, sections, path)
+    if servo is not None:
+        from dataclasses import replace
+
+        plat = replace(plat, servo_path=servo, servo_sha256=servo_sha)
+    return plat
 
 
 def _positive(path: Path, sections: dict[str, dict[str, Quantity]], keys: list[str], strict: bool = True) -> None:
@@ -308,6 +331,8 @@ def _build(raw: dict[str, Any], s: dict[str, dict[str, Quantity]], path: Path) -
     ])
     _positive(path, s, ["legs.safety_margin", "legs.clearance_min", "legs.shared_joint_angle_min",
                         "actuator.screw_inertia"], strict=False)
+    _positive(path, s, [f"{sec}.{k}" for sec, k in (("amplifier", "delay"), ("motor", "coulomb_friction"))
+                        if k in s[sec]], strict=False)
     if _q(s, "actuator.screw_efficiency") > 1.0:
         raise ConfigError(f"{path}: key 'actuator.screw_efficiency' must be at most 1")
     for lo, hi in (("motor.rated_speed", "motor.max_speed"), ("motor.rated_torque", "motor.peak_torque"),
@@ -439,5 +464,6 @@ def _build(raw: dict[str, Any], s: dict[str, dict[str, Quantity]], path: Path) -
         amplifier_current_limit_a=(_q(s, "amplifier.current_limit") if "current_limit" in s["amplifier"]
                                    else _q(s, "motor.peak_current")),
         amplifier_bandwidth_hz=_q(s, "amplifier.bandwidth") if "bandwidth" in s["amplifier"] else math.inf,
+        amplifier_delay_s=_q(s, "amplifier.delay") if "delay" in s["amplifier"] else 0.0,
         quantities=flat,
     )

@@ -39,7 +39,7 @@ from cueing.ssc import sensor_state_controller
 from cueing.vestibular import CHANNELS, VestibularModel, margin_warnings, sensor_states
 from cueing.washout import washout
 from kinematics import check_trajectory
-from yterm_gen.card import default_card_path, load_card_profile
+from yterm_gen.card import CardProfile, default_card_path, load_card_profile
 from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
@@ -154,6 +154,9 @@ class SimulationConfig:
         kinematics) makes of its commanded poses, instead of on the commanded motion.
     card_path, gains_path : Path or None
         Card profile and servo gains of the platform model (bundled defaults when None).
+    servo_path : Path or None
+        Servo file (``ytgen identify``) over the card profile (its gain scale); the platform it
+        also changes is loaded with it by the caller.
     """
 
     rate_hz: float
@@ -170,6 +173,15 @@ class SimulationConfig:
     platform_model: bool = False
     card_path: Path | None = None
     gains_path: Path | None = None
+    servo_path: Path | None = None
+
+
+def config_profile(config: SimulationConfig) -> CardProfile:
+    """The configured card profile, with the servo file's gain scale."""
+    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+
+    profile = load_card_profile(config.card_path or default_card_path())
+    return apply_to_profile(profile, read_servo_file(config.servo_path) if config.servo_path else None)
 
 
 @dataclass(frozen=True)
@@ -313,7 +325,7 @@ def drive_force_limit(platform: Platform, config: SimulationConfig) -> float:
     force : float
         Largest leg force [N].
     """
-    tl, _ = torque_limit(platform, load_card_profile(config.card_path or default_card_path()))
+    tl, _ = torque_limit(platform, config_profile(config))
     return float(min(drive_forces(platform, tl).values()))
 
 
@@ -332,7 +344,7 @@ def make_plant(platform: Platform, config: SimulationConfig) -> ServoPlatform:
     plant : ServoPlatform
         Stepped at the cueing rate.
     """
-    profile = load_card_profile(config.card_path or default_card_path())
+    profile = config_profile(config)
     gains = load_gains(config.gains_path or default_gains_path())
     return ServoPlatform(platform, profile, CardGains(gains.kp, gains.kd, gains.ki), 1.0 / config.rate_hz)
 

@@ -114,7 +114,7 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
     logging = man["logging"]
     if logging.get("strategy") in ("arrays", "record"):
         log = read_card_arrays(folder / "arrays.csv", logging, ticks_per_sample(man),
-                               float(man["card_profile"]["sample_period_s"]))
+                               float(man["card_profile"]["sample_period_s"]), man["card_profile"]["torque_unit"])
         if log.corrupted:
             warnings.append(f"arrays.csv: {log.corrupted} unusable rows skipped")
     else:

@@ -462,27 +462,31 @@ def read_card_log(path: Path, columns: list[str]) -> CardLog:
 
 
 def read_card_arrays(path: Path, logging: dict[str, object], ticks_per_sample: float,
-                     sample_period_s: float) -> CardLog:
+                     sample_period_s: float, torque_unit: str = "volts") -> CardLog:
     """Parse ``arrays.csv`` as ``ytgen run`` writes it, into the same form as a streamed log.
 
     Parameters
     ----------
     path : Path
-        The file: ``time (card ticks)`` then ``<field>_<axis> (counts)`` for the arrays strategy;
-        ``sample (1)`` then the fields for the card's recorder (``record``), whose sample index is
-        its clock.
+        The file: ``time (card ticks)`` then ``<field>_<axis> (<unit>)`` for the arrays strategy
+        (counts, and the card's torque unit for ``torque``); ``sample (1)`` then the fields for
+        the card's recorder (``record``), whose sample index is its clock.
     logging : dict
         The manifest's logging section (strategy, columns, period).
     ticks_per_sample : float
         TIME ticks per servo sample, to express recorder samples as ticks.
     sample_period_s : float
         Servo sample period [s].
+    torque_unit : str
+        The card's torque unit (the manifest's ``card_profile.torque_unit``).
 
     Returns
     -------
     log : CardLog
         Ticks, values, and the number of unusable rows (skipped, counted).
     """
+    from yterm_gen.compiler.plan import column_unit
+
     columns = [str(c) for c in logging["columns"]]  # type: ignore[attr-defined]
     record = logging["strategy"] == "record"
     try:
@@ -492,8 +496,8 @@ def read_card_arrays(path: Path, logging: dict[str, object], ticks_per_sample: f
     if not lines:
         raise InputError(f"{path}: empty")
     header = [h.strip() for h in lines[0].split(",")]
-    expected = (["sample (1)"] + [f"{c} (counts)" for c in columns] if record
-                else ["time (card ticks)"] + [f"{c} (counts)" for c in columns[1:]])
+    expected = (["sample (1)"] + [f"{c} ({column_unit(c, torque_unit)})" for c in columns] if record
+                else ["time (card ticks)"] + [f"{c} ({column_unit(c, torque_unit)})" for c in columns[1:]])
     if header != expected:
         raise InputError(f"{path}: header is {','.join(header)}; the manifest's logging expects {','.join(expected)}")
     rows, bad = [], 0

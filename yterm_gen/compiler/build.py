@@ -90,6 +90,22 @@ class CompileOptions:
     stop_decel_min_m_s2: float = 5.0
     report: bool = False
     data_strategy: str = "auto"
+    #: A servo file (``ytgen identify``) over the platform file and card profile.
+    servo_path: Path | None = None
+    #: Legs (1-based) the log records; all six by default (the excitation logs one at a time).
+    log_legs: tuple[int, ...] | None = None
+
+
+def load_setup(opts: CompileOptions) -> tuple[Platform, CardProfile]:
+    """The platform and card profile of ``opts``, with its servo file applied."""
+    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+
+    servo = read_servo_file(opts.servo_path) if opts.servo_path is not None else None
+    platform = load_platform(opts.platform_path, servo=opts.servo_path)
+    profile = apply_to_profile(load_card_profile(opts.card_path), servo)
+    if opts.baud is not None:
+        profile = profile.with_baud(opts.baud)
+    return platform, profile
 
 
 @dataclass
@@ -298,10 +314,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     compiled : Compiled
         File contents, terminal summary and manifest; nothing is written here.
     """
-    platform = load_platform(opts.platform_path)
-    profile = load_card_profile(opts.card_path)
-    if opts.baud is not None:
-        profile = profile.with_baud(opts.baud)
+    platform, profile = load_setup(opts)
     gains = _checked_gains(opts.gains_path, profile)
     templates = load_templates(opts.templates_dir)
     name = _output_name(opts.name, path.stem)
@@ -372,7 +385,10 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     lead = _lead_move(first - np.asarray(park_counts(platform)["zone_top"], dtype=np.int64), platform, opts, profile)
     lead["stop"] = {"dc": stop_decel, **stop_note}
     contour_s = float(seg.boundaries[-1] * sp)
-    log = plan_logging(opts.log, list(platform.card_axes), contour_s + 2.0 * lead["time_s"] + 2.0, profile)
+    legs = opts.log_legs or tuple(range(1, 7))
+    # The recorder starts at the contour and stops by itself; the other loggers run from the lift.
+    log_s = contour_s + (0.2 if opts.log.strategy == "record" else 2.0 * lead["time_s"] + 2.0)
+    log = plan_logging(opts.log, [platform.card_axes[i - 1] for i in legs], log_s, profile, legs)
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
     tl, tl_note = torque_limit(platform, profile)
     drive, drive_warnings = _drive_check(report, check_t, platform, tl)
@@ -478,8 +494,7 @@ def compile_homing(opts: CompileOptions) -> Compiled:
     """
     from yterm_gen.compiler.park import homing_files, homing_program
 
-    platform = load_platform(opts.platform_path)
-    profile = load_card_profile(opts.card_path)
+    platform, profile = load_setup(opts)
     gains = _checked_gains(opts.gains_path, profile)
     templates = load_templates(opts.templates_dir)
     name = _output_name(opts.name, "home")
@@ -521,7 +536,11 @@ def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,
     peak = float(abs(forces[k, leg]))
     doc["peak_leg_force_n"] = peak
     low_unit = min(force, key=force.get)
-    if peak > force[low_unit]:
+    if peak > force[low_unit] and len(force) == 1:
+        warnings.append(f"leg {leg + 1} needs {peak:.0f} N at t = {float(time_s[k]):.3f} s; at TL {tl:g} V the drive "
+                        f"gives {force[low_unit]:.0f} N (amplifier gain {gain:g} {low_unit}, "
+                        f"{platform.amplifier_gain.status}): the servo saturates and the error limit may stop the run")
+    elif peak > force[low_unit]:
         warnings.append(f"leg {leg + 1} needs {peak:.0f} N at t = {float(time_s[k]):.3f} s; at TL {tl:g} V the drive "
                         f"gives {force[low_unit]:.0f} N if the amplifier gain {gain:g} is in {low_unit} "
                         f"({platform.amplifier_gain.status}), {max(force.values()):.0f} N if in "
@@ -701,7 +720,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         # MG prints its arguments back to back: an explicit " " goes before every value, so that a
         # negative number never runs into the one before it. {N} continues the line.
         stmts = [f'MG "L"," ",TIME-YT0{_fmt(TIME_FORMAT)}{{N}}']
-        sigs = [(f, a) for f in log.fields for a in platform.card_axes]
+        sigs = [(f, a) for f in log.fields for a in log.axes]
         for k in range(0, len(sigs), 3):
             chunk = sigs[k : k + 3]
             last = k + 3 >= len(sigs)
@@ -714,7 +733,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     elif log.strategy == "arrays":
         dims = [f"DM {nm}[{log.samples}]" for nm in log.arrays]
         log_setup = pack(dims, profile["program.line_chars"])
-        sources = ["TIME-YT0"] + [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in platform.card_axes]
+        sources = ["TIME-YT0"] + [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in log.axes]
         log_body = pack([f"{nm}[YN]={src}" for nm, src in zip(log.arrays, sources, strict=True)],
                         profile["program.line_chars"])
         log_start = [Line("YN=0;YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread")]
@@ -724,7 +743,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         # of ytgen check, which reads in file order, agrees).
         dims = [f"DM {nm}[{log.samples}]" for nm in log.arrays]
         exp = round(math.log2(log.period_s / profile["servo.sample_period"]))
-        srcs = [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in platform.card_axes]
+        srcs = [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in log.axes]
         log_start = pack([*dims, "RA " + ",".join(f"{nm}[]" for nm in log.arrays), "RD " + ",".join(srcs),
                           f"RC {exp},{log.samples}"], profile["program.line_chars"])
         log_stop = [Line("RC 0", "stop recording")]
@@ -890,6 +909,8 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
                  "toggles": [{"segment": i, "sample": s, "state": st} for i, s, st in sync.toggles]},
         "cueing": traj.cueing,
         "budget": budget,
+        "servo": (None if platform.servo_path is None else
+                  {"file": platform.servo_path.name, "sha256": platform.servo_sha256}),
     }
 
 

@@ -92,6 +92,16 @@ class LogPlan:
     commands_per_period: int = 0
     reason: str = ""
     rejected: list[str] = field(default_factory=list)
+    #: Card axes logged, in column order within each field.
+    axes: list[str] = field(default_factory=list)
+
+
+def column_unit(column: str, torque_unit: str) -> str:
+    """The unit of a logged column (``pos_A``, ``torque_C``) in the files a run writes:
+    counts, or the card's torque unit (``V`` for volts, else ``DAC``)."""
+    if column.startswith("torque_"):
+        return "V" if torque_unit == "volts" else "DAC"
+    return "counts"
 
 
 def field_format(name: str, profile: CardProfile) -> tuple[int, int]:
@@ -119,7 +129,8 @@ def stream_line_chars(fields: tuple[str, ...], n_axes: int, profile: CardProfile
     return 1 + 1 + value_chars(TIME_FORMAT) + per_value + 2
 
 
-def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: CardProfile) -> LogPlan:
+def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: CardProfile,
+                 legs: tuple[int, ...] | None = None) -> LogPlan:
     """Choose the logging strategy.
 
     Parameters
@@ -127,11 +138,13 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
     req : LogRequest
         Requested fields, period and strategy (``auto`` picks the first that fits).
     axes : list of str
-        Card axis letters of the six legs, in leg order.
+        Card axis letters of the legs logged, in leg order.
     duration_s : float
         Time the logger runs [s].
     profile : CardProfile
         Card limits.
+    legs : tuple of int, optional
+        Leg numbers of ``axes`` (1-based), which name the arrays; 1, 2, ... by default.
 
     Returns
     -------
@@ -139,6 +152,7 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
         The plan; raises :class:`FitError` naming what would fit when nothing does.
     """
     columns = ["time"] + [f"{f}_{a}" for f in req.fields for a in axes]
+    legs = legs or tuple(range(1, len(axes) + 1))
     if req.strategy == "none" or not req.fields:
         return LogPlan("none", (), 0.0, [], reason="no logging requested")
     n_sig = len(req.fields) * len(axes)
@@ -179,19 +193,20 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
         if strategy == "stream":
             if stream_ok:
                 return LogPlan("stream", req.fields, req.period_s, columns, 0, rate, chars, 0, [],
-                               2 + math.ceil(n_sig / 3), "fits: " + stream_why.split(": ", 1)[1], rejected)
+                               2 + math.ceil(n_sig / 3), "fits: " + stream_why.split(": ", 1)[1], rejected, list(axes))
             rejected.append(stream_why)
         elif strategy == "arrays":
             if arrays_ok:
-                names = ["YT"] + [f"Y{FIELDS[f][1]}{i + 1}" for f in req.fields for i in range(len(axes))]
+                names = ["YT"] + [f"Y{FIELDS[f][1]}{n}" for f in req.fields for n in legs]
                 return LogPlan("arrays", req.fields, req.period_s, columns, samples, 0.0, 0, elements, names,
-                               n_arrays + 3, "fit: " + arrays_why.split(": ", 1)[1], rejected)
+                               n_arrays + 3, "fit: " + arrays_why.split(": ", 1)[1], rejected, list(axes))
             rejected.append(arrays_why)
         elif strategy == "record":
             if record_ok:
-                names = [f"Y{FIELDS[f][1]}{i + 1}" for f in req.fields for i in range(len(axes))]
+                names = [f"Y{FIELDS[f][1]}{n}" for f in req.fields for n in legs]
                 return LogPlan("record", req.fields, rec_period, columns[1:], rec_samples, 0.0, 0,
-                               n_sig * rec_samples, names, 0, "fits: " + record_why.split(": ", 1)[1], rejected)
+                               n_sig * rec_samples, names, 0, "fits: " + record_why.split(": ", 1)[1], rejected,
+                               list(axes))
             rejected.append(record_why)
     raise FitError("logging of " + ", ".join(req.fields) + f" every {req.period_s * 1000:.0f} ms does not fit: "
                    + "; ".join(rejected) + "; log fewer fields (--log err@50ms), a longer period, or raise --baud")

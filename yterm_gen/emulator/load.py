@@ -9,6 +9,10 @@ inertia (so that its loop has a realistic plant), and sees as load torque the re
 ``(F - m_eq * a_cmd) lead / (2 pi eta)``, signed by the encoder direction, with a_cmd the leg's
 commanded acceleration. While tracking is good the motor therefore supplies the full platform
 force without counting the inertia twice.
+
+``static=True`` leaves the dynamics out: each leg carries the platform's weight at the pose
+(statics), and the servo's inertia is the only inertia. That plant is exactly the one
+``ytgen identify`` fits, so a test can hide its parameters and ask for them back.
 """
 
 from __future__ import annotations
@@ -37,12 +41,15 @@ class PlatformLoad:
         Servo sample period [s].
     equivalent_mass_kg : float
         Leg mass carried by the servo model's inertia (the same value must be given to it).
+    static : bool
+        Weight only (no platform dynamics, no equivalent-mass correction).
     """
 
     def __init__(self, platform: Platform, passenger: str = "nominal", period_samples: int = 10,
-                 dt_s: float = 0.001, equivalent_mass_kg: float = 45.0) -> None:
+                 dt_s: float = 0.001, equivalent_mass_kg: float = 45.0, static: bool = False) -> None:
         self.platform = platform
-        self.body = platform.moving_body(passenger)
+        self.body = platform.platform_body if passenger == "none" else platform.moving_body(passenger)
+        self.static = static
         self.period = period_samples
         self.h = period_samples * dt_s
         g = platform.geometry
@@ -72,6 +79,11 @@ class PlatformLoad:
         L = self.platform.encoder.to_lengths(counts[None, :])
         self._t, self._R, _, _, _ = newton_solve(L, g, self._t, self._R, tol_m=1e-9, max_iter=4)
         pose = np.concatenate([self._t[0], matrix_to_rpy(self._R)[0]])
+        if self.static:
+            z = np.zeros((1, 3))
+            rest = PoseRates(np.zeros(1), pose[None, :3], self._R, z, z, z, z)
+            self.forces = leg_forces(rest, g, self.body)[0]
+            return self.forces * self._k
         self._poses = ([*self._poses, pose])[-3:]
         p = np.array(self._poses)
         if p.shape[0] < 3:

@@ -128,6 +128,7 @@ class CardModel(Interpreter):
         self.rec_period = 0
         self.rec_count = 0
         self.rec_ptr = 0
+        self._record_after = bool(profile["behaviour.record_after_update"])
         for i, a in enumerate(leg_axes):
             ax = self.axes[a]
             if start_counts is not None:
@@ -328,8 +329,11 @@ class CardModel(Interpreter):
             counts = np.array([self._load_counts(self.axes[a]) for a in self.leg_axes])
             for a, torque in zip(self.leg_axes, self.load_model.update(counts), strict=True):
                 self.axes[a].load_torque = float(torque)
+        if not self._record_after:
+            self._record()
         self._motion()
-        self._record()
+        if self._record_after:
+            self._record()
         if self.truth_every and self.sample % self.truth_every == 0:
             self.truth.append((self.sample, [self.axes[a].commanded for a in self.leg_axes],
                                [self._true_counts(self.axes[a]) for a in self.leg_axes]))

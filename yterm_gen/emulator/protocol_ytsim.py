@@ -7,7 +7,8 @@ timing relations as a real serial line.
 
 Options (query string): ``card=PATH`` (another card profile), ``platform=PATH`` (another
 platform file: geometry, encoder, stops and loads), ``servo=0`` (no servo model),
-``load=0`` (no platform loads), ``state=power-up|parked`` (see :func:`build_model`),
+``servo_file=PATH`` (identified servo parameters), ``load=dynamic|static|none`` (platform
+loads), ``passenger=none|min|nominal|max``, ``state=power-up|parked`` (see :func:`build_model`),
 ``mass=KG``, ``load_ms=N``, ``id=NAME`` (a model placed in :data:`shared_models`), and fault
 injection for tests, deterministic with ``seed=N``:
 
@@ -36,8 +37,12 @@ from yterm_gen.emulator.model import CardModel
 def build_model(options: dict[str, str], profile: CardProfile | None = None) -> CardModel:
     """The bundled card and platform as an emulated card.
 
-    Options: ``card`` (profile path), ``servo`` (``0``: axes follow their command exactly),
-    ``load`` (``0``: no platform loads), ``mass`` [kg], ``load_ms``, and ``state``:
+    Options: ``card`` (profile path), ``platform`` (platform file), ``servo_file`` (a servo file
+    from ``ytgen identify`` over both), ``servo`` (``0``: axes follow their command exactly),
+    ``load`` (``dynamic``, the default: inverse dynamics of the platform; ``static``: its weight
+    only; ``none``), ``passenger`` (``none``, ``min``, ``nominal`` (default), ``max``), ``mass``
+    (equivalent leg mass in the servo's inertia [kg]; the servo file's, else 45), ``load_ms``,
+    and ``state``:
 
     * ``power-up`` (default): as the card comes up: registers at 0 wherever the legs are,
       variables and program cleared, motors off; the legs, back-driven by the platform's weight,
@@ -59,18 +64,30 @@ def build_model(options: dict[str, str], profile: CardProfile | None = None) -> 
     from yterm_gen.platform import load_platform
     from yterm_gen.resources import default_platform_path
     from yterm_gen.servo.model import axis_parameters
+    from yterm_gen.servo_file import apply_to_profile, read_servo_file
 
     if profile is None:
         profile = load_card_profile(Path(options["card"]) if "card" in options else default_card_path())
-    plat = load_platform(Path(options["platform"]) if "platform" in options else default_platform_path())
+    servo_file = read_servo_file(Path(options["servo_file"])) if "servo_file" in options else None
+    plat = load_platform(Path(options["platform"]) if "platform" in options else default_platform_path(),
+                         servo=servo_file.path if servo_file else None)
+    profile = apply_to_profile(profile, servo_file)
     servo = options.get("servo", "1") != "0"
-    mass = float(options.get("mass", 45.0))
+    mass = float(options.get("mass", servo_file.equivalent_mass_kg if servo_file and servo_file.equivalent_mass_kg
+                             is not None else 45.0))
     period = int(options.get("load_ms", 50))
     state = options.get("state", "power-up")
     if state not in ("parked", "power-up"):
         raise serial.SerialException(f"state={state}: expected power-up or parked")
-    load = (PlatformLoad(plat, period_samples=period, dt_s=profile["servo.sample_period"], equivalent_mass_kg=mass)
-            if servo and options.get("load", "1") != "0" else None)
+    load_kind = options.get("load", "dynamic")
+    if load_kind not in ("dynamic", "static", "none", "1", "0"):
+        raise serial.SerialException(f"load={load_kind}: expected dynamic, static or none")
+    passenger = options.get("passenger", "nominal")
+    if passenger not in ("none", "min", "nominal", "max"):
+        raise serial.SerialException(f"passenger={passenger}: expected none, min, nominal or max")
+    load = (PlatformLoad(plat, passenger, period_samples=period, dt_s=profile["servo.sample_period"],
+                         equivalent_mass_kg=mass, static=load_kind == "static")
+            if servo and load_kind not in ("none", "0") else None)
     g = plat.geometry
     ends = plat.encoder.to_counts(np.array([[g.leg_min_m] * 6, [g.leg_max_m] * 6]))
     stops = [(float(min(lo, hi)), float(max(lo, hi))) for lo, hi in zip(ends[0], ends[1], strict=True)]

@@ -33,7 +33,8 @@ def run_compiled(client: Any, model: Any, compiled: Compiled) -> dict[str, Any]:
 
 
 def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None = None,
-                 card_path: Path | None = None, daq: bool = True) -> dict[str, Any]:
+                 card_path: Path | None = None, daq: bool = True,
+                 card_options: dict[str, str] | None = None) -> dict[str, Any]:
     """Home a freshly powered emulated card, run ``compiled`` on it and write the run folder.
 
     Parameters
@@ -49,6 +50,9 @@ def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None
         ones); the platform must be the one the program was compiled for.
     daq : bool
         Record the ground truth and write the DAQ file.
+    card_options : dict, optional
+        More of the emulated card's options (``ytsim://``'s: ``servo_file``, ``load``,
+        ``passenger``, ``mass``), for the physics it hides from the host.
 
     Returns
     -------
@@ -68,7 +72,7 @@ def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None
     platform = load_platform(platform_path or default_platform_path())
     if platform.sha256 != compiled.manifest["platform"]["sha256"]:
         raise YtgenError(f"run_emulated: the program was compiled for another platform file than {platform.path}")
-    options = {"state": "power-up", "platform": str(platform.path)}
+    options = {"state": "power-up", "platform": str(platform.path), **(card_options or {})}
     if card_path is not None:
         options["card"] = str(card_path)
     model = build_model(options)

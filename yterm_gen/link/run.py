@@ -345,7 +345,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     arrays_csv = None
     log = manifest.get("logging", {})
     if status == "done" and log.get("strategy") in ("arrays", "record") and log["arrays"]:
-        arrays_csv = _collect_arrays(client, log)
+        arrays_csv = _collect_arrays(client, log, manifest["card_profile"]["torque_unit"])
     return {"card.log": capture.text(), "arrays.csv": arrays_csv, "manifest": manifest, "run": record,
             "status": status}
 
@@ -373,12 +373,14 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) ->
     (folder / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
 
 
-def _collect_arrays(client: CardClient, log: dict[str, Any]) -> str:
+def _collect_arrays(client: CardClient, log: dict[str, Any], torque_unit: str) -> str:
+    from yterm_gen.compiler.plan import column_unit
+
     cols = []
     for name in log["arrays"]:
         values = client.query(f"QU {name}[],0,{log['samples'] - 1},1")
         cols.append([float(v) for v in values.split(",")])
-    headers = ["time (card ticks)" if c == "time" else f"{c} (counts)" for c in log["columns"]]
+    headers = ["time (card ticks)" if c == "time" else f"{c} ({column_unit(c, torque_unit)})" for c in log["columns"]]
     if log["strategy"] == "record":
         # The recorder samples every 2^n servo periods from RC on: its sample index is the clock.
         headers = ["sample (1)", *headers]

@@ -66,6 +66,8 @@ class AxisParameters:
     amplifier_bandwidth_hz : float
         The amplifier's current-loop bandwidth [Hz], a first-order lag on the torque; infinite
         for an ideal amplifier.
+    delay_samples : int
+        Whole servo samples from the DAC code to the torque, beyond the one-sample hold.
     """
 
     sample_period_s: float
@@ -83,6 +85,7 @@ class AxisParameters:
     coulomb_friction: float = 0.0
     current_torque_limit: float = math.inf
     amplifier_bandwidth_hz: float = math.inf
+    delay_samples: int = 0
 
     def inertia(self, load_mass_kg: float | FloatArray) -> float | FloatArray:
         """Total inertia at the motor shaft for a load mass on the leg [kg m^2]."""
@@ -143,6 +146,7 @@ def axis_parameters(platform: Platform, profile: CardProfile, torque_limit_v: fl
         coulomb_friction=platform.coulomb_friction_n_m,
         current_torque_limit=platform.motor_torque_constant_n_m_a * platform.amplifier_current_limit_a,
         amplifier_bandwidth_hz=platform.amplifier_bandwidth_hz,
+        delay_samples=round(platform.amplifier_delay_s / profile["servo.sample_period"]),
     )
 
 
@@ -317,11 +321,15 @@ class AxisSimulator:
         The axis.
     load_mass_kg : float
         Load mass on the leg [kg] (reflected into the inertia).
-    extra_delay : int
-        Samples between the filter output and the torque (computation delay).
+    extra_delay : int, optional
+        Samples between the filter output and the torque (computation delay); the parameters'
+        ``delay_samples`` when omitted.
     """
 
-    def __init__(self, gains: CardGains, params: AxisParameters, load_mass_kg: float, extra_delay: int = 0) -> None:
+    def __init__(self, gains: CardGains, params: AxisParameters, load_mass_kg: float,
+                 extra_delay: int | None = None) -> None:
+        if extra_delay is None:
+            extra_delay = params.delay_samples
         self.p = params
         self.K, self.A, self.C = gains.filter(params)
         self.J = float(params.inertia(load_mass_kg))
@@ -433,10 +441,15 @@ def amplifier_torque_per_volt(platform: Platform) -> dict[str, float]:
     Returns
     -------
     per_volt : dict
-        ``{"N*m/V": gain, "A/V": gain * Kt}``.
+        ``{"N*m/V": gain, "A/V": gain * Kt}``; only the stated reading once the gain is measured
+        or identified (``ytgen identify`` decides the unit).
     """
     gain = float(platform.amplifier_gain.value)
-    return {"N*m/V": gain, "A/V": gain * platform.motor_torque_constant_n_m_a}
+    both = {"N*m/V": gain, "A/V": gain * platform.motor_torque_constant_n_m_a}
+    if platform.amplifier_gain.status in ("measured", "identified"):
+        unit = platform.amplifier_gain.given_unit
+        return {unit: both[unit]}
+    return both
 
 
 def torque_limit(platform: Platform, profile: CardProfile) -> tuple[float, str]:

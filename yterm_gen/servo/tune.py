@@ -82,6 +82,8 @@ def run_tune(platform: Platform, profile: CardProfile, req: TuneRequest,
         ``gains.toml``, ``summary.json``, ``report.html`` contents and the terminal lines.
     """
     params = axis_parameters(platform, profile)
+    # The loop delay a servo file identified comes on top of the requested extra samples.
+    req = replace(req, extra_delay=req.extra_delay + params.delay_samples)
     given = assess(req.gains, params, req.loads, req.gamma, weight=req.weight, extra_delay=req.extra_delay)
     chosen, chosen_a = req.gains, given
     searched = None
@@ -191,9 +193,11 @@ def thesis_readings(gains: CardGains, params: AxisParameters, platform: Platform
     """
     amp = platform.amplifier_gain
     given = "A/V" if amp.given_unit == "A/V" else "N m/V"
+    # A servo file from ytgen identify settles both facts: only its reading is left.
+    identified = amp.status in ("measured", "identified")
     out = []
-    for scale in (4.0, 1.0):
-        for unit in ("A/V", "N m/V"):
+    for scale in ((params.gain_scale,) if identified else (4.0, 1.0)):
+        for unit in ((given,) if identified else ("A/V", "N m/V")):
             # The file's number read in this unit: A/V through the motor's torque constant.
             torque = float(amp.value) * (platform.motor_torque_constant_n_m_a if unit == "A/V" else 1.0)
             axis = replace(params, gain_scale=scale, torque_per_volt=torque)
@@ -203,13 +207,18 @@ def thesis_readings(gains: CardGains, params: AxisParameters, platform: Platform
                 out.append({"gain_scale": scale, "amplifier_unit": unit, "weight": weight, "gamma_min": g,
                             "robust_stability": bool(a.robust_stability), "rs_peak": a.rs_peak,
                             "matches_thesis": bool(np.isfinite(g) and abs(g / THESIS_GAMMA - 1.0) <= 0.25),
-                            "configured": (scale, unit, weight) == (params.gain_scale, given, req.weight)})
+                            "configured": (scale, unit, weight) == (params.gain_scale, given, req.weight),
+                            "identified": identified})
     return out
 
 
 def readings_lines(readings: list[dict[str, Any]]) -> list[str]:
     """Why this gamma differs from the thesis's 1.4 %, one line per reading and a conclusion."""
-    out = [f"the thesis's gamma {THESIS_GAMMA:.1%} under each reading of the facts it leaves open:"]
+    if readings and readings[0].get("identified"):
+        out = [(f"the thesis's gamma {THESIS_GAMMA:.1%} against the identified model (servo file: gain scale and "
+                "amplifier constant measured):")]
+    else:
+        out = [f"the thesis's gamma {THESIS_GAMMA:.1%} under each reading of the facts it leaves open:"]
     for r in readings:
         g = r["gamma_min"]
         val = f"{g:.2%}" if np.isfinite(g) else f"none (robust stability fails, |W T0| peaks at {r['rs_peak']:.2f})"
@@ -222,6 +231,8 @@ def readings_lines(readings: list[dict[str, Any]]) -> list[str]:
             f"gain scale {r['gain_scale']:g}, {r['amplifier_unit']}, its {r['weight']} weight" for r in match)
             + ": the exact weight bounds the light-load side the printed one misses, and a gain scale of 1 "
             "(the thesis's own K_D conversion) gives a quarter of the loop gain")
+    elif readings and readings[0].get("identified"):
+        out.append("  the identified model does not reproduce it; its gamma is the one these gains achieve")
     else:
         out.append("  no reading reproduces it")
     return out
