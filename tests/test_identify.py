@@ -262,7 +262,7 @@ def test_servo_file_is_checked(tmp_path: Path) -> None:
 
     bad = tmp_path / "bad.toml"
     bad.write_text(HIDDEN_A.replace('unit = "N*m/V"', 'unit = "V"'))
-    with pytest.raises(ConfigError, match="amplifier.gain"):
+    with pytest.raises(ConfigError, match=r"amplifier\.gain"):
         load_platform(default_platform_path(), servo=bad)
     bad.write_text(HIDDEN_A.replace("[motor]", "[motor]\nrated_speed = 1"))
     with pytest.raises(ConfigError, match="rated_speed"):
