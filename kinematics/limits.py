@@ -332,3 +332,140 @@ def check_trajectory(
     found.sort(key=lambda x: (x.sample, x.check, x.where))
     return LimitReport(lengths, margin, speed, accel, base_a, top_a, clearance, shared_angle, free, shared,
                        forces, torques, found)
+
+
+@dataclass
+class LimitSummary:
+    """What :func:`check_trajectory_blocks` keeps of a long trajectory's check.
+
+    Attributes
+    ----------
+    violations : list of Violation
+        First violation per check and actuator, in time order (counts over the whole run).
+    peak_force_n : (6,) ndarray or None
+        Largest absolute leg force per leg [N] (with a payload).
+    peak_force_sample : (6,) ndarray of int or None
+        Sample index of each leg's largest force.
+    stroke_margin_min_m : (6,) ndarray
+        Smallest stroke margin per leg [m].
+    """
+
+    violations: list[Violation]
+    peak_force_n: FloatArray | None
+    peak_force_sample: NDArray[np.int64] | None
+    stroke_margin_min_m: FloatArray
+
+    @property
+    def ok(self) -> bool:
+        """True when no check failed."""
+        return not self.violations
+
+
+_RMS_CHECKS = ("RMS force (continuous rating)", "RMS motor torque (continuous rating)")
+
+
+def check_trajectory_blocks(
+    time_s: FloatArray,
+    pose: FloatArray,
+    geom: PlatformGeometry,
+    actuator: Actuator,
+    joints: JointLimits,
+    body: RigidBody | None = None,
+    block: int = 65536,
+) -> LimitSummary:
+    """:func:`check_trajectory` in time blocks, keeping only maxima and violations.
+
+    The memory then grows with the block, not the trajectory. Each block is checked with a few
+    samples of its neighbours on either side, so that rates at its edges are those of the whole
+    trajectory; the RMS ratings are integrated over the whole.
+
+    Parameters
+    ----------
+    time_s, pose, geom, actuator, joints, body
+        As for :func:`check_trajectory`.
+    block : int
+        Samples per block.
+
+    Returns
+    -------
+    summary : LimitSummary
+        Violations, peak forces, smallest stroke margins.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    p = np.asarray(pose, dtype=np.float64)
+    n = t.size
+    pad = 8
+    first: dict[tuple[str, str], Violation] = {}
+    counts: dict[tuple[str, str], int] = {}
+    peak = np.zeros(6) if body is not None else None
+    peak_k = np.zeros(6, dtype=np.int64) if body is not None else None
+    margin_min = np.full(6, np.inf)
+    sq_f = np.zeros(6)
+    sq_tq = np.zeros(6)
+    for a in range(0, n, block):
+        b = min(n, a + block)
+        lo, hi = max(0, a - pad), min(n, b + pad)
+        rep = check_trajectory(t[lo:hi], p[lo:hi], geom, actuator, joints, body)
+        core = slice(a - lo, b - lo)
+        for v in rep.violations:
+            if v.check in _RMS_CHECKS or not a <= v.sample + lo < b:
+                continue
+            key = (v.check, v.where)
+            if key not in first:
+                first[key] = Violation(v.check, v.sample + lo, v.time_s, v.where, v.value, v.limit, v.unit, 0)
+        for key in first:
+            counts.setdefault(key, 0)
+        for v in _core_counts(rep, core, actuator, joints, geom):
+            if v[0] in first:
+                counts[v[0]] += v[1]
+        margin_min = np.minimum(margin_min, rep.stroke_margin_m[core].min(axis=0))
+        if body is not None and rep.forces_n is not None and peak is not None and peak_k is not None:
+            f = np.abs(rep.forces_n[core])
+            k = np.argmax(f, axis=0)
+            better = f[k, np.arange(6)] > peak
+            peak = np.where(better, f[k, np.arange(6)], peak)
+            peak_k = np.where(better, k + a, peak_k)
+            # Trapezoids over [a, b] (the next block's first sample closes this one).
+            end = min(n, b + 1)
+            seg = slice(a - lo, end - lo)
+            assert rep.torques_n_m is not None
+            sq_f += np.trapezoid(rep.forces_n[seg] ** 2, t[a:end], axis=0)
+            sq_tq += np.trapezoid(rep.torques_n_m[seg] ** 2, t[a:end], axis=0)
+    found = [Violation(v.check, v.sample, v.time_s, v.where, v.value, v.limit, v.unit, counts.get((v.check, v.where), 1)
+                       or 1) for v in first.values()]
+    duration = t[-1] - t[0] if n else 0.0
+    if body is not None and duration > 0:
+        legs = [f"leg {i + 1}" for i in range(6)]
+        rms_f, rms_tq = np.sqrt(sq_f / duration), np.sqrt(sq_tq / duration)
+        for name, rms, lim, unit in ((_RMS_CHECKS[0], rms_f, actuator.force_continuous_n, "N"),
+                                     (_RMS_CHECKS[1], rms_tq, actuator.motor_rated_torque_n_m, "N m")):
+            for i in np.flatnonzero(rms > lim):
+                found.append(Violation(name, n - 1, float(t[-1]), legs[i], float(rms[i]), float(lim), unit, 1))
+    found.sort(key=lambda x: (x.sample, x.check, x.where))
+    return LimitSummary(found, peak, peak_k, margin_min)
+
+
+def _core_counts(rep: LimitReport, core: slice, actuator: Actuator, joints: JointLimits,
+                 geom: PlatformGeometry) -> list[tuple[tuple[str, str], int]]:
+    """Samples of the block's core that fail each check, per actuator or pair."""
+    legs = [f"leg {i + 1}" for i in range(6)]
+    out: list[tuple[tuple[str, str], int]] = []
+
+    def add(check: str, bad: NDArray[np.bool_], names: list[str]) -> None:
+        for col in np.flatnonzero(bad.any(axis=0)):
+            out.append(((check, names[col]), int(np.count_nonzero(bad[:, col]))))
+
+    L = rep.lengths_m[core]
+    add("stroke (too short)", L < geom.usable_min_m, legs)
+    add("stroke (too long)", L > geom.usable_max_m, legs)
+    add("leg speed", np.abs(rep.leg_speed_m_s[core]) > actuator.speed_max_m_s, legs)
+    add("leg acceleration", np.abs(rep.leg_accel_m_s2[core]) > actuator.acceleration_max_m_s2, legs)
+    add("base joint angle", rep.base_angle_rad[core] > joints.base_max_rad, legs)
+    add("top joint angle", rep.top_angle_rad[core] > joints.top_max_rad, legs)
+    add("leg clearance", rep.clearance_m[core] < joints.clearance_min_m, [f"legs {i + 1}-{j + 1}" for i, j in rep.pairs])
+    add("shared-joint angle", rep.shared_angle_rad[core] < joints.shared_angle_min_rad,
+        [f"legs {i + 1}-{j + 1}" for i, j in rep.shared_pairs])
+    if rep.forces_n is not None and rep.torques_n_m is not None:
+        add("peak force", np.abs(rep.forces_n[core]) > actuator.force_peak_n, legs)
+        add("peak motor torque", np.abs(rep.torques_n_m[core]) > actuator.motor_peak_torque_n_m, legs)
+    return out

@@ -176,3 +176,21 @@ def test_leg_lengths_match_report(platform: Platform) -> None:
     np.testing.assert_allclose(r.lengths_m, leg_lengths(poses, platform.geometry))
     rates = pose_rates(t, poses)
     np.testing.assert_allclose(rates.velocity_m_s[1:-1, 2], 0.02 * np.pi * np.cos(np.pi * t[1:-1]), atol=1e-4)
+
+
+@pytest.mark.parametrize("kw", [{"freq": 8.0, "amp": 0.02}, {"dz": 0.145}, {}])
+def test_blocked_check_matches_the_whole_one(platform: Platform, kw: dict[str, float]) -> None:
+    """check_trajectory_blocks (compile's, bounded memory) finds what check_trajectory finds."""
+    from kinematics.limits import check_trajectory_blocks
+
+    t, poses = _traj(platform, **kw)
+    heavy = RigidBody(1500.0, np.array([0.0, 0.0, 0.3]), np.diag([50.0, 50.0, 50.0]))
+    for body in (platform.moving_body("max"), heavy):
+        whole = check_trajectory(t, poses, platform.geometry, platform.actuator, platform.joints, body)
+        blocked = check_trajectory_blocks(t, poses, platform.geometry, platform.actuator, platform.joints, body,
+                                          block=97)
+        assert [(v.check, v.sample, v.where, v.count) for v in blocked.violations] == \
+            [(v.check, v.sample, v.where, v.count) for v in whole.violations]
+        assert whole.forces_n is not None and blocked.peak_force_n is not None
+        assert np.allclose(blocked.peak_force_n, np.abs(whole.forces_n).max(axis=0))
+        assert np.allclose(blocked.stroke_margin_min_m, whole.stroke_margin_m.min(axis=0))

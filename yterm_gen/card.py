@@ -49,7 +49,8 @@ FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "behaviour": {"contour_starved": (str, False), "contour_full": (str, False), "bg_in_contour": (bool, False),
                   "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False),
                   "stop_in_contour": (str, False), "xq_restarts_thread": (bool, False),
-                  "dl_keeps_variables": (bool, False), "record_after_update": (bool, False)},
+                  "dl_keeps_variables": (bool, False), "record_after_update": (bool, False),
+                  "dt_applies": (str, False)},
 }
 
 #: Values a text fact may take (the emulator models each; commissioning tells them apart).
@@ -59,6 +60,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour.contour_full": ("wait", "refuse"),
     "behaviour.redimension": ("replace", "refuse"),
     "behaviour.stop_in_contour": ("decelerate", "immediate"),
+    "behaviour.dt_applies": ("record", "play"),
 }
 
 #: Facts the program's safety or its logged data depend on: ``ytgen compile`` names the ones a

@@ -285,7 +285,9 @@ def motion_list() -> None:
 @_output_option("Vehicle motion CSV to write.")
 @click.option("--rate", type=click.FloatRange(1.0, 10000.0), default=100.0, show_default=True,
               help="Sample rate [Hz].")
-def motion_generate(name: str, output: Path, rate: float) -> None:
+@click.option("--duration", type=click.FloatRange(10.0, 86400.0), default=None,
+              help="For long-drive: its length [s] (default 600).")
+def motion_generate(name: str, output: Path, rate: float, duration: float | None) -> None:
     """Write the standard motion NAME (see ``ytgen motion list``) as a vehicle motion CSV.
 
     Columns: time (s), f_x (m/s^2), f_y, f_z (specific force, +9.81 at rest) and w_x (rad/s),
@@ -294,8 +296,10 @@ def motion_generate(name: str, output: Path, rate: float) -> None:
     from cueing.motion import STANDARD_MOTIONS, long_drive
     from yterm_gen.simulate import motion_csv
 
+    if duration is not None and name != "long-drive":
+        raise click.UsageError("--duration applies to long-drive only")
     if name == "long-drive":
-        m = long_drive(dt_s=1.0 / rate)
+        m = long_drive(duration_s=duration or 600.0, dt_s=1.0 / rate)
     elif name in STANDARD_MOTIONS:
         m = STANDARD_MOTIONS[name](dt_s=1.0 / rate)
     else:
@@ -457,7 +461,7 @@ def _params_files(files: tuple[Path, ...], old: dict[str, Path | None]) -> dict[
 @click.option("--baud", type=click.IntRange(300, 1_000_000), default=None,
               help="Serial baud rate for the bandwidth budget (default: the card profile's).")
 @click.option("--name", default=None, help="Base name of the outputs (default: the input's file name).")
-@click.option("--data", "data_strategy", type=click.Choice(["auto", "inline", "arrays"]), default="auto",
+@click.option("--data", "data_strategy", type=click.Choice(["auto", "inline", "arrays", "stream"]), default="auto",
               show_default=True, help="Where the contour data lives: inline CD lines, or arrays replayed by a loop "
               "(needs CD with array arguments, contour.array_arguments in the card profile). auto: inline if it fits.")
 @click.option("--report", is_flag=True, help="For a vehicle motion, also write the cueing report as <name>.report.html.")

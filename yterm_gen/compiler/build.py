@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kinematics import LimitReport, check_trajectory, forward_kinematics_trajectory, leg_lengths
+from kinematics import forward_kinematics_trajectory, leg_lengths
+from kinematics.limits import LimitSummary, check_trajectory_blocks
 from yterm_gen import __version__
 from yterm_gen.card import CardProfile, load_card_profile
 from yterm_gen.compiler.assemble import (
@@ -40,6 +41,7 @@ from yterm_gen.compiler.plan import (
     field_format,
     plan_logging,
     plan_sync,
+    stream_line_chars,
 )
 from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_fixed
 from yterm_gen.dmc.lint import lint
@@ -322,6 +324,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         if axis not in profile["servo.axes"]:
             raise FitError(f"{platform.path}: leg {leg + 1} is wired to axis {axis}, which "
                            f"{profile.name} does not have ({profile.describe('servo.axes')})")
+    if opts.data_strategy == "inline":
+        _refuse_inline_early(path, profile)
     traj = _load_input(path, opts, platform)
     if traj.time_s.size < 2:
         raise InputError(f"{path}: a trajectory needs at least two samples")
@@ -347,96 +351,66 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         poses_ms = pchip(traj.time_s, traj.poses, t_ms)
         lengths_ms = leg_lengths(poses_ms, g)
         check_t, check_p = t_ms, poses_ms
-    report = check_trajectory(check_t, check_p, g, platform.actuator, platform.joints, platform.moving_body("max"))
+    # In time blocks keeping only maxima and violations: memory does not grow with the motion.
+    report = check_trajectory_blocks(check_t, check_p, g, platform.actuator, platform.joints,
+                                     platform.moving_body("max"))
     if not report.ok:
         v = report.violations[0]
         raise LimitError(f"{path}: {v.message()}; nothing was compiled")
 
-    # Feeder timing sets the shortest usable segment.
-    ct = profile["timing.command_time"]
     # Thread 0 feeds the contour; the logger (thread 1) and the card watchdog share the interpreter.
     threads_active = (1 if opts.log.strategy == "none" or not opts.log.fields else 2) + 1
-    # Inline: CD, WC and at most a DT change and a sync toggle per segment; the array loop adds the
-    # counter and the jump (DT, CD, WC, OB, YN=YN+1, JP).
-    feeder_cmds = 6 if opts.data_strategy == "arrays" else 4
-    feeder_time = feeder_cmds * ct * threads_active
-    dt_min = profile["contour.dt_min"]
-    while (1 << dt_min) * sp < 2.0 * feeder_time and dt_min < profile["contour.dt_max"]:
-        dt_min += 1
     q = platform.encoder.to_counts(lengths_ms)
-    if opts.segment_ms is not None:
-        exp = round(math.log2(opts.segment_ms * 1e-3 / sp))
-        # Segments are 2^n servo samples; the nominal milliseconds name the nearest (16 ms is 2^4
-        # samples of 976.5625 us = 15.625 ms on this card).
-        if not (dt_min <= exp <= profile["contour.dt_max"]) or abs((1 << exp) * sp / (opts.segment_ms * 1e-3) - 1) > 0.05:
-            raise InputError(f"--segment-ms {opts.segment_ms:g}: segments are 2^n samples of {sp * 1000:g} ms with "
-                             f"n in {dt_min}..{profile['contour.dt_max']} (feeder and {profile.describe('contour.dt_max')})")
-        seg = segment_fixed(q, exp)
-        mode = f"fixed DT {exp}"
-    else:
-        seg = segment_adaptive(q, opts.tolerance_counts, dt_min, profile["contour.dt_max"],
-                               profile["contour.increment_max"])
-        mode = "adaptive"
-    _check_contour(path, seg, platform, profile, sp)
-    stop_decel, stop_note = _stop_decel(path, seg, platform, profile, sp, opts)
-
-    neutral = np.rint(platform.encoder.to_counts(leg_lengths(g.home_pose, g))).astype(np.int64)[0]
-    first = seg.targets[0]
-    lead = _lead_move(first - np.asarray(park_counts(platform)["zone_top"], dtype=np.int64), platform, opts, profile)
-    lead["stop"] = {"dc": stop_decel, **stop_note}
-    contour_s = float(seg.boundaries[-1] * sp)
-    legs = opts.log_legs or tuple(range(1, 7))
-    # The recorder starts at the contour and stops by itself; the other loggers run from the lift.
-    log_s = contour_s + (0.2 if opts.log.strategy == "record" else 2.0 * lead["time_s"] + 2.0)
-    log = plan_logging(opts.log, [platform.card_axes[i - 1] for i in legs], log_s, profile, legs)
-    sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
-    tl, tl_note = torque_limit(platform, profile)
-    drive, drive_warnings = _drive_check(report, check_t, platform, tl)
     if gains.error_limit_counts > profile["servo.error_limit_max"]:
         raise FitError(f"{gains.path}: error limit {gains.error_limit_counts} counts beyond "
                        f"{profile.describe('servo.error_limit_max')}")
     for key, val in (("kp", gains.kp), ("kd", gains.kd), ("ki", gains.ki)):
         if val > profile[f"servo.{key}_max"]:
             raise FitError(f"{gains.path}: {key.upper()} {val:g} beyond {profile.describe(f'servo.{key}_max')}")
-
     strategy = opts.data_strategy
     if strategy == "arrays" and not profile["contour.array_arguments"]:
         raise FitError(f"--data arrays needs CD with array arguments, which this card profile does not confirm "
                        f"({profile.describe('contour.array_arguments')}); probe the card or use --data inline")
-    text, lines, version, findings = _build_program(templates, name, platform, profile, gains, seg, sync, log, lead,
-                                                    neutral, first, tl, tl_note, opts, contour_s, "inline")
-    if strategy != "inline" and (strategy == "arrays" or findings):
-        fits_arrays = profile["contour.array_arguments"] and (
-            (2 + len(platform.card_axes)) * seg.count + log.elements <= profile["arrays.elements"]
-            and 2 + len(platform.card_axes) + len(log.arrays) <= profile["arrays.count"])
-        if strategy == "arrays" or fits_arrays:
-            if not fits_arrays:
-                raise FitError(f"contour data of {seg.count} segments in {2 + len(platform.card_axes)} arrays does "
-                               f"not fit {profile.describe('arrays.elements')} and {profile.describe('arrays.count')}")
-            loop_time = 6 * ct * threads_active
-            shortest = (1 << int(seg.exponents.min())) * sp
-            if shortest < 2.0 * loop_time:
-                raise FitError(f"the contour does not fit inline, and the array loop needs segments of at least "
-                               f"{2000 * loop_time:.0f} ms, longer than the shortest here ({shortest * 1000:.0f} ms); "
-                               "compile with --data arrays to segment for the loop, or a larger --tolerance")
-            feeder_time = loop_time
-            text, lines, version, findings = _build_program(templates, name, platform, profile, gains, seg, sync, log,
-                                                            lead, neutral, first, tl, tl_note, opts, contour_s,
-                                                            "arrays")
-            strategy = "arrays"
-    else:
-        strategy = "inline"
+    duration = float(t_ms[-1] - t_ms[0])
+    if strategy == "auto" and not inline_may_fit(duration, profile):
+        strategy = "stream"
+    tl, tl_note = torque_limit(platform, profile)
+    drive, drive_warnings = _drive_check(report, check_t, platform, tl)
+    built = _plan_and_build(path, q, strategy, templates, name, platform, profile, gains, opts, threads_active, tl,
+                            tl_note)
+    if built.findings and strategy == "auto":
+        # Inline does not fit: contour data in arrays where the card takes them, else streamed.
+        if profile["contour.array_arguments"]:
+            built = _plan_and_build(path, q, "arrays", templates, name, platform, profile, gains, opts, threads_active,
+                                    tl, tl_note)
+        if built.findings or not profile["contour.array_arguments"]:
+            built = _plan_and_build(path, q, "stream", templates, name, platform, profile, gains, opts,
+                                    threads_active, tl, tl_note)
+    findings = built.findings
+    seg, sync, log, lead, neutral = built.seg, built.sync, built.log, built.lead, built.neutral
+    text, lines, version, mode = built.text, built.lines, built.version, built.mode
+    strategy, feeder_time = built.strategy, built.feeder_time
+    if built.pad:
+        pad_s = built.pad * sp
+        from dataclasses import replace as _replace
+
+        edges = _replace(edges, lead_in_s=edges.lead_in_s + pad_s)
+        if traj.cueing is not None:
+            ref = traj.cueing["reference"]
+            ref["time_s"] = _round(np.asarray(ref["time_s"]) + pad_s, 4)
     if findings:
         shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
         hint = ("" if profile["contour.array_arguments"] else
                 "; contour data in arrays would need CD with array arguments, unconfirmed on this card")
+        if strategy == "inline":
+            hint += "; --data stream (or auto) feeds the contour from the host"
         raise FitError(f"the program does not pass the card check ({len(findings)} findings): {shown}"
                        + ("" if opts.templates_dir.name == "templates" else f" (templates in {opts.templates_dir})")
                        + hint)
     program_bytes = text.encode("ascii")
-    data_csv = _contour_csv(seg, sync, platform) if strategy == "arrays" else None
+    data_csv = _contour_csv(seg, sync, platform) if strategy in ("arrays", "stream") else None
     budget = _budget(text, lines, profile, seg, log, sync, feeder_time, threads_active, sp, mode, opts,
-                     data_arrays=(2 + len(platform.card_axes)) if data_csv else 0)
+                     data_arrays=(2 + len(platform.card_axes)) if strategy == "arrays" else 0, feed=built.feed)
     budget_text = _budget_text(budget, name)
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
@@ -448,6 +422,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         manifest["contour"]["data"].update({
             "file": f"{name}.contour.csv", "sha256": hashlib.sha256(data_csv.encode("ascii")).hexdigest(),
             "arrays": data_array_names(platform), "count": seg.count})
+    if built.feed is not None:
+        manifest["contour"]["data"]["feed"] = built.feed.as_dict()
     header = [f"ytgen {__version__}: {name}.dmc, annotated for review; not for download (comments).",
               f"input {path.name} ({traj.kind}), platform {platform.name}, card {profile.name}",
               f"program sha256 {manifest['program']['sha256']}"]
@@ -460,6 +436,16 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     if data_csv is not None:
         files[f"{name}.contour.csv"] = data_csv.encode("ascii")
     summary_lines = _summary(path, name, traj, seg, mode, budget, log, opts, platform)
+    if strategy == "stream":
+        f = built.feed.as_dict()
+        summary_lines.append(f"  streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card, "
+                             f"worst record {f['worst_window_use']:.0%} of its window; file {name}.contour.csv")
+        if opts.segment_ms is None and seg.worst_deviation > opts.tolerance_counts:
+            drive_warnings = [*drive_warnings, (
+                f"streamed at {profile['serial.baud']} baud, segments are at least DT {f['shortest_dt']} "
+                f"({(1 << f['shortest_dt']) * sp * 1000:.0f} ms): the contour deviates up to "
+                f"{seg.worst_deviation:.0f} counts from the trajectory (tolerance {opts.tolerance_counts:g}); a "
+                "shorter log line (--log err@100ms, or --log none) or a higher --baud allows shorter segments")]
     report_html = None
     if opts.report and traj.cueing_results is not None:
         from yterm_gen.report import simulate_report
@@ -470,6 +456,161 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
                       f"depend on that are not measured on this card: {', '.join(assumed)}; settle them with ytgen "
                       "commission (docs/commissioning.md) and compile with --card")] if assumed else []
     return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings, card_warnings)
+
+
+#: Fewest characters one inline segment takes on a program line (``CD 1,1,1,1,1,1;WC``, packed).
+_INLINE_SEGMENT_CHARS_MIN = 18
+#: Program lines the resident part (setup, protections, handlers, moves) takes at least.
+_RESIDENT_LINES_MIN = 90
+
+
+def _refuse_inline_early(path: Path, profile: CardProfile) -> None:
+    """``--data inline`` for an input far too long: refused from its time column alone, before
+    cueing and the servo-sample pipeline."""
+    table = read_table(path)
+    if not table.has("time", "time"):
+        return
+    t = table.column("time", "time")
+    duration = float(t[-1] - t[0]) if t.size else 0.0
+    if not inline_may_fit(duration, profile):
+        raise FitError(f"{path}: {duration:.0f} s of motion cannot fit the program memory inline "
+                       f"({profile.describe('program.lines')}) however it is segmented; --data stream (or auto) "
+                       "feeds the contour from the host")
+
+
+def inline_may_fit(duration_s: float, profile: CardProfile) -> bool:
+    """False when no segmentation of a contour this long can fit the program memory inline.
+
+    A lower bound from the duration alone (segments at most 2^dt_max samples long, each at least
+    ``CD`` of six one-digit increments and ``WC``): it needs no trajectory work, so that a motion
+    far too long is refused, or streamed, in a moment.
+    """
+    sp = profile["servo.sample_period"]
+    segments = duration_s / ((1 << profile["contour.dt_max"]) * sp)
+    per_line = max(1, (profile["program.line_chars"] + 1) // _INLINE_SEGMENT_CHARS_MIN)
+    return _RESIDENT_LINES_MIN + segments / per_line <= profile["program.lines"]
+
+
+@dataclass
+class _Built:
+    strategy: str
+    seg: Segmentation
+    mode: str
+    sync: SyncPlan
+    log: LogPlan
+    lead: dict[str, Any]
+    neutral: NDArray[np.int64]
+    first: NDArray[np.int64]
+    contour_s: float
+    text: str
+    lines: list[Line]
+    version: int
+    findings: list[Any]
+    feeder_time: float
+    feed: Any = None
+    #: Servo samples of rest put before a streamed contour (its first record is the longest one,
+    #: so that the host has time for the second).
+    pad: int = 0
+
+
+def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[str, str], name: str,
+                    platform: Platform, profile: CardProfile, gains: Gains, opts: CompileOptions,
+                    threads_active: int, tl: float, tl_note: str) -> _Built:
+    """Segment the 1 ms leg counts for a data strategy, plan logging and sync, build the program.
+
+    ``auto`` and ``inline`` build inline; ``arrays`` the array loop; ``stream`` the resident
+    program with the records for the host (segments long enough for the serial line to carry
+    each record in its window, :mod:`yterm_gen.compiler.stream`).
+    """
+    from yterm_gen.compiler.stream import plan_feed, stream_dt_min
+
+    sp = profile["servo.sample_period"]
+    ct = profile["timing.command_time"]
+    # Inline: CD, WC and at most a DT change and a sync toggle per segment; the array loop adds the
+    # counter and the jump (DT, CD, WC, OB, YN=YN+1, JP). Streamed, thread 0 only waits.
+    feeder_cmds = {"arrays": 6, "stream": 2}.get(strategy, 4)
+    feeder_time = feeder_cmds * ct * threads_active
+    dt_min = profile["contour.dt_min"]
+    while (1 << dt_min) * sp < 2.0 * feeder_time and dt_min < profile["contour.dt_max"]:
+        dt_min += 1
+    # A streamed log line the card prints can hold an acknowledgement back (the host waits for it).
+    reply_chars = (stream_line_chars(opts.log.fields, len(opts.log_legs or range(6)), profile)
+                   if opts.log.fields and opts.log.strategy in ("auto", "stream") else 0)
+    pad = 0
+    if strategy == "stream":
+        dt_min = max(dt_min, stream_dt_min(profile, 40, reply_chars))
+        # The second record must be in before the first ends, sent only once the first is
+        # acknowledged: the contour starts with the longest segment, at rest on its first point.
+        pad = 1 << int(profile["contour.dt_max"])
+        q = np.vstack([np.repeat(q[:1], pad, axis=0), q])
+
+    def segment(dt_lo: int) -> tuple[Segmentation, str]:
+        if opts.segment_ms is not None:
+            exp = round(math.log2(opts.segment_ms * 1e-3 / sp))
+            # Segments are 2^n servo samples; the nominal milliseconds name the nearest (16 ms is 2^4
+            # samples of 976.5625 us = 15.625 ms on this card).
+            if not (dt_lo <= exp <= profile["contour.dt_max"]) or abs((1 << exp) * sp / (opts.segment_ms * 1e-3) - 1) > 0.05:
+                raise InputError(f"--segment-ms {opts.segment_ms:g}: segments are 2^n samples of {sp * 1000:g} ms with "
+                                 f"n in {dt_lo}..{profile['contour.dt_max']} (feeder"
+                                 + (", serial line" if strategy == "stream" else "")
+                                 + f" and {profile.describe('contour.dt_max')})")
+            return segment_fixed(q, exp), f"fixed DT {exp}"
+        if strategy == "stream" and profile["behaviour.dt_applies"] == "play":
+            # A DT sent while a record is buffered would change that record's length: one DT.
+            return segment_fixed(q, dt_lo), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
+        return segment_adaptive(q, opts.tolerance_counts, dt_lo, profile["contour.dt_max"],
+                                profile["contour.increment_max"]), "adaptive"
+
+    seg, mode = segment(dt_min)
+    feed = None
+    if strategy == "stream":
+        cap = profile["serial.utilisation_max"]
+        while True:
+            toggles = {i: st for i, _, st in plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run,
+                                                        opts.bit_sync, profile).toggles}
+            args = [per_axis(platform, profile, row.tolist()) for row in seg.increments]
+            feed = plan_feed(seg.exponents, args, toggles, opts.bit_sync, profile, float(seg.boundaries[-1] * sp),
+                             reply_chars)
+            if feed.worst_window_use <= cap:
+                break
+            if dt_min >= profile["contour.dt_max"] or opts.segment_ms is not None:
+                raise FitError(f"the streamed contour does not fit the serial line: record {feed.worst_record} needs "
+                               f"{feed.worst_window_use:.0%} of its window at {profile['serial.baud']} baud "
+                               f"(cap {cap:.0%}, {profile.describe('serial.baud')}); raise --baud or --segment-ms")
+            dt_min += 1
+            seg, mode = segment(dt_min)
+    _check_contour(path, seg, platform, profile, sp)
+    stop_decel, stop_note = _stop_decel(path, seg, platform, profile, sp, opts)
+    g = platform.geometry
+    neutral = np.rint(platform.encoder.to_counts(leg_lengths(g.home_pose, g))).astype(np.int64)[0]
+    first = seg.targets[0]
+    lead = _lead_move(first - np.asarray(park_counts(platform)["zone_top"], dtype=np.int64), platform, opts, profile)
+    lead["stop"] = {"dc": stop_decel, **stop_note}
+    contour_s = float(seg.boundaries[-1] * sp)
+    legs = opts.log_legs or tuple(range(1, 7))
+    # The recorder starts at the contour and stops by itself; the other loggers run from the lift.
+    log_s = contour_s + (0.2 if opts.log.strategy == "record" else 2.0 * lead["time_s"] + 2.0)
+    log = plan_logging(opts.log, [platform.card_axes[i - 1] for i in legs], log_s, profile, legs,
+                       reserved_cps=feed.acks_per_s if feed is not None else 0.0)
+    sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
+    program = "inline" if strategy == "auto" else strategy
+    if program == "arrays":
+        loop_time = 6 * ct * threads_active
+        fits_arrays = (
+            (2 + len(platform.card_axes)) * seg.count + log.elements <= profile["arrays.elements"]
+            and 2 + len(platform.card_axes) + len(log.arrays) <= profile["arrays.count"])
+        if not fits_arrays:
+            raise FitError(f"contour data of {seg.count} segments in {2 + len(platform.card_axes)} arrays does "
+                           f"not fit {profile.describe('arrays.elements')} and {profile.describe('arrays.count')}; "
+                           "--data stream feeds them from the host")
+        shortest = (1 << int(seg.exponents.min())) * sp
+        if shortest < 2.0 * loop_time:
+            raise FitError(f"the array loop needs segments of at least {2000 * loop_time:.0f} ms, longer than the "
+                           f"shortest here ({shortest * 1000:.0f} ms); a larger --tolerance")
+    text, lines, version, findings = _build_program(templates, name, platform, profile, gains, seg, sync, log, lead,
+                                                    neutral, first, tl, tl_note, opts, contour_s, program)
+    return _Built(program, seg, mode, sync, log, lead, neutral, first, contour_s, text, lines, version, findings,
+                  feeder_time, feed, pad)
 
 
 def _output_name(given: str | None, default: str) -> str:
@@ -515,7 +656,7 @@ def compile_homing(opts: CompileOptions) -> Compiled:
     return Compiled(name, files, summary, manifest)
 
 
-def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,
+def _drive_check(report: LimitSummary, time_s: FloatArray, platform: Platform,
                  tl: float) -> tuple[dict[str, Any], list[str]]:
     """The leg force the drive gives at the program's TL, under both readings of the amplifier gain.
 
@@ -529,11 +670,11 @@ def _drive_check(report: LimitReport, time_s: FloatArray, platform: Platform,
     doc: dict[str, Any] = {"torque_limit_v": tl, "force_at_tl_n": force, "amplifier_gain_status":
                            platform.amplifier_gain.status, "peak_leg_force_n": None}
     warnings: list[str] = []
-    forces = report.forces_n
-    if forces is None or not forces.size:
+    if report.peak_force_n is None or report.peak_force_sample is None:
         return doc, warnings
-    k, leg = np.unravel_index(int(np.argmax(np.abs(forces))), forces.shape)
-    peak = float(abs(forces[k, leg]))
+    leg = int(np.argmax(report.peak_force_n))
+    k = int(report.peak_force_sample[leg])
+    peak = float(report.peak_force_n[leg])
     doc["peak_leg_force_n"] = peak
     low_unit = min(force, key=force.get)
     if peak > force[low_unit] and len(force) == 1:
@@ -592,6 +733,24 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
             Line(f"DT QT[YN];CD {args};WC;OB {sync.bit_sync},QS[YN]"),
             Line("YN=YN+1;JP #PLAY,YN<YK"),
         ]
+    if strategy == "stream":
+        if "{{feed_check}}" not in templates["handlers.dmc"]:
+            raise FitError("handlers.dmc must place {{feed_check}} in the watchdog loop for a streamed contour")
+        if "{{data_check}}" not in templates["main.dmc"]:
+            raise FitError("main.dmc must place {{data_check}} before the watchdog starts for a streamed contour")
+        # Defined before the watchdog thread reads them (an undefined variable is a command error).
+        values["data_check"] = [Line("YFS=0;YFE=0;YFT=0;YC0=0", "the streamed contour's feed state: feeding, "
+                                     "ended, contour ticks covered, start")]
+        values["contour"] = [
+            Line('MG "YTGEN FEED"', f"{seg.count} segments streamed by the host (ytgen run) from here: each record is "
+                 "CD ...;YFT=<ticks of contour time it covers>, the first also YC0=TIME;YFS=1"),
+            Line("#FEED"),
+            Line("WT 10"),
+            Line("JP #FEED,YFE=0", "the host sets YFS=0;YFE=1 once the last record is in"),
+        ]
+        values["feed_check"] = [Line("JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)",
+                                     "the contour has played every record the host sent: the feed fell behind")]
+        values["feed_handler"] = [Line("#YFLATE"), Line('MG "YTGEN FEED LATE"'), Line("XQ #YSTOP,0"), Line("EN")]
     lines = _assemble(templates, values, log, opts)
     text0 = card_text(lines)
     version = int(hashlib.sha256(text0.encode("ascii")).hexdigest()[:7], 16)
@@ -760,7 +919,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         "exit_wait": str(_exit_wait_samples(seg, profile)),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
-        "version": "0", "data_check": [],
+        "version": "0", "data_check": [], "feed_check": [], "feed_handler": [],
     })
     return values
 
@@ -795,7 +954,7 @@ def _assemble(templates: dict[str, str], values: dict[str, Any], log: LogPlan, o
 
 def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentation, log: LogPlan, sync: SyncPlan,
             feeder_time: float, threads: int, sp: float, mode: str, opts: CompileOptions,
-            data_arrays: int = 0) -> dict[str, Any]:
+            data_arrays: int = 0, feed: Any = None) -> dict[str, Any]:
     from yterm_gen.dmc import parse_program
 
     prog = parse_program(text)
@@ -822,9 +981,14 @@ def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentatio
         ("largest CD increment (counts)", int(np.abs(seg.increments).max()), profile["contour.increment_max"],
          "contour.increment_max"),
         ("longest segment DT (exponent)", int(seg.exponents.max()), profile["contour.dt_max"], "contour.dt_max"),
-        ("serial log (chars/s)", round(log.bytes_per_s, 1),
+        ("serial log (chars/s)", round(log.bytes_per_s + (feed.acks_per_s if feed is not None else 0.0), 1),
          round(profile.chars_per_second * profile["serial.utilisation_max"], 1), "serial.baud"),
     ]
+    if feed is not None:
+        cap = profile["serial.utilisation_max"]
+        rows += [("serial feed to the card (chars/s)", round(feed.chars_per_s, 1),
+                  round(profile.chars_per_second * cap, 1), "serial.baud"),
+                 ("feed: worst record's window use", round(feed.worst_window_use, 3), cap, "behaviour.contour_full")]
     return {
         "rows": [{"resource": r, "used": u, "limit": lim, "use": (u / lim if lim else 0.0),
                   "status": profile.limit(key).status, "key": key} for r, u, lim, key in rows],
@@ -842,6 +1006,7 @@ def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentatio
         "program_memory_use": max(len(code) / profile["program.lines"],
                                   sum(len(c) + 1 for c in code) / (profile["program.lines"] * (profile["program.line_chars"] + 1))),
         "log": {"strategy": log.strategy, "reason": log.reason, "rejected": log.rejected},
+        "feed": feed.as_dict() if feed is not None else None,
     }
 
 
@@ -861,6 +1026,13 @@ def _budget_text(budget: dict[str, Any], name: str) -> str:
             f"shortest segment {fd['shortest_segment_s'] * 1000:.0f} ms; margin {fd['margin_s'] * 1000:.2f} ms"),
             f"program memory use: {budget['program_memory_use']:.1%}",
             f"logging: {budget['log']['strategy']}: {budget['log']['reason']}"]
+    if budget.get("feed"):
+        f = budget["feed"]
+        out.append(f"contour streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card "
+                   f"(lines up to {f['longest_line']} characters), {f['ack_chars_per_s']:.0f} chars/s of "
+                   f"acknowledgements back; the worst record needs {f['worst_window_use']:.0%} of its window "
+                   f"(record {f['worst_record']}, a card that {'waits' if f['window'] == 'wait' else 'refuses'} when "
+                   f"its buffer is full); shortest DT {f['shortest_dt']}")
     out += [f"  not chosen: {r}" for r in budget["log"]["rejected"]]
     return "\n".join(out) + "\n"
 

@@ -130,7 +130,7 @@ def stream_line_chars(fields: tuple[str, ...], n_axes: int, profile: CardProfile
 
 
 def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: CardProfile,
-                 legs: tuple[int, ...] | None = None) -> LogPlan:
+                 legs: tuple[int, ...] | None = None, reserved_cps: float = 0.0) -> LogPlan:
     """Choose the logging strategy.
 
     Parameters
@@ -145,6 +145,9 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
         Card limits.
     legs : tuple of int, optional
         Leg numbers of ``axes`` (1-based), which name the arrays; 1, 2, ... by default.
+    reserved_cps : float
+        Characters per second the card already sends the host (a streamed contour's
+        acknowledgements), out of the same budget as a streamed log.
 
     Returns
     -------
@@ -161,13 +164,14 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
 
     # stream
     chars = stream_line_chars(req.fields, len(axes), profile)
-    budget = profile.chars_per_second * profile["serial.utilisation_max"]
+    budget = profile.chars_per_second * profile["serial.utilisation_max"] - reserved_cps
     rate = chars / req.period_s
-    shortest_stream = chars / budget
+    shortest_stream = chars / budget if budget > 0 else math.inf
     stream_ok = rate <= budget
     stream_why = (f"stream: {rate:.0f} chars/s needed at {req.period_s * 1000:.0f} ms, {budget:.0f} available "
-                  f"({profile['serial.utilisation_max']:.0%} of {profile['serial.baud']} baud, "
-                  f"{profile.limit('serial.baud').status}); fits from a period of {shortest_stream * 1000:.0f} ms")
+                  f"({profile['serial.utilisation_max']:.0%} of {profile['serial.baud']} baud"
+                  + (f" less {reserved_cps:.0f} for the contour feed's acknowledgements" if reserved_cps else "")
+                  + f", {profile.limit('serial.baud').status}); fits from a period of {shortest_stream * 1000:.0f} ms")
     # arrays
     samples = math.ceil(duration_s / req.period_s) + 2
     n_arrays = 1 + n_sig

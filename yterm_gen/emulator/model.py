@@ -432,6 +432,8 @@ class CardModel(Interpreter):
         """One sample of the current segment; when none is left, exit, hold, or raise error 42."""
         if self.segment is None and self.contour_queue:
             exp, incs = self.contour_queue.popleft()
+            if exp and self.profile["behaviour.dt_applies"] == "play":
+                exp = self.dt_exp or exp  # the DT in force when the segment starts (profile fact)
             if exp == 0:
                 for a in self.contour_axes:
                     self.axes[a].in_contour = False

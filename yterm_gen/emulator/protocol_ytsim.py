@@ -123,6 +123,7 @@ class Serial(serial.SerialBase):
         self._lines = 0
         self._cut = False
         self._ready_at: float | None = None
+        self._line_free = 0.0
         self.is_open = True
 
     def close(self) -> None:
@@ -179,7 +180,12 @@ class Serial(serial.SerialBase):
             self._ready_at = None
         data = self.model.read(size)
         if data:
-            self.model.tick(len(data) * self._char_time())
+            # The line to the host carries bytes while they wait to be read: only what it could
+            # not have carried since the last read costs time now.
+            now = self.model.sample * self.model.dt
+            carried = max(0.0, now - self._line_free)
+            self.model.tick(max(0.0, len(data) * self._char_time() - carried))
+            self._line_free = self.model.sample * self.model.dt
             if self._drop:
                 data = bytes(b for b in data if self._rng.random() >= self._drop)
             if self._corrupt:

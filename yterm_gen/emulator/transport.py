@@ -1,8 +1,9 @@
 """Thin transports for the card model: a pseudo-terminal in raw mode, and a TCP socket.
 
-Each transport pumps one :class:`CardModel`: bytes from the client go to ``receive``, the clock
-advances with the wall clock (times ``speed``), and what the model sends is written back as far
-as the line takes it. When the client does not read, the pty's buffer fills, the model's output
+Each transport pumps one :class:`CardModel`: bytes from the client go to ``receive`` at the
+line's rate (10 bits a character at the baud, scaled with ``speed``), the clock advances with the
+wall clock (times ``speed``), and what the model sends is written back as far as the line takes
+it. When the client does not read, the pty's buffer fills, the model's output
 FIFO fills behind it, and ``CW`` decides whether the program pauses or drops characters.
 
 pty pitfalls handled here: the slave is put in raw mode right after ``openpty()``; the emulator
@@ -36,6 +37,27 @@ class _Pump:
         #: that keeps talking), unflagged text lines between the card's own output.
         self.flood_bps = 0.0
         self._flood_carry = 0.0
+        self._inbox = bytearray()
+        self._in_carry = 0.0
+        self._in_last = time.monotonic()
+
+    def _take(self, data: bytes) -> None:
+        """Bytes the client wrote: they reach the card at the line's rate (:meth:`_deliver`)."""
+        if not self._inbox:
+            self._in_last = time.monotonic()
+        self._inbox += data
+
+    def _deliver(self) -> None:
+        now = time.monotonic()
+        self._in_carry += (now - self._in_last) * self.speed / self.char_time
+        self._in_last = now
+        n = min(len(self._inbox), int(self._in_carry))
+        if n:
+            self.model.receive(bytes(self._inbox[:n]))
+            del self._inbox[:n]
+            self._in_carry -= n
+        if not self._inbox:
+            self._in_carry = min(self._in_carry, 1.0)
 
     def _flood(self, elapsed: float) -> bytes:
         if not self.flood_bps:
@@ -101,8 +123,9 @@ class PtyTransport(_Pump):
                             raise
                         data = b""
                     if data:
-                        self.model.receive(data)
+                        self._take(data)
                 self._advance()
+                self._deliver()
                 now = time.monotonic()
                 budget = self._line_budget(now - last_out)
                 last_out = now
@@ -174,8 +197,9 @@ class TcpTransport(_Pump):
                         conn = None
                         self.model.event("host disconnected")
                     else:
-                        self.model.receive(data)
+                        self._take(data)
                 self._advance()
+                self._deliver()
                 now = time.monotonic()
                 budget = self._line_budget(now - last_out)
                 noise = self._flood(now - last_out)

@@ -29,7 +29,8 @@ from yterm_gen.link.client import CardClient
 from yterm_gen.link.upload import away_from_park, program_lines, verify
 
 #: What the card prints when it detects a fault; its own stop follows.
-FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG", "YTGEN HOME FAILED")
+FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG", "YTGEN HOME FAILED",
+                  "YTGEN FEED LATE")
 #: Refusals before anything moved.
 REFUSALS = ("YTGEN NOT HOMED", "YTGEN NO SERVO", "YTGEN NO CONTOUR DATA")
 #: How the card's stop ends: parked (motors off on the stops), holding (servos on), or nothing held.
@@ -82,6 +83,10 @@ def _shielded(record: dict[str, Any]) -> contextlib.AbstractContextManager[None]
 
 class RunError(YtgenError):
     """The run did not complete (fault, timeout, interruption); the card was stopped."""
+
+
+class FeedLate(RunError):
+    """A streamed contour's feed fell behind the card."""
 
 
 @dataclass
@@ -242,7 +247,8 @@ def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
 
 def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[], bool],
                 progress: Callable[[float, float], None] | None = None, timeout_s: float | None = None,
-                clock: Callable[[], float] = time.monotonic) -> dict[str, Any]:
+                clock: Callable[[], float] = time.monotonic,
+                feed_stall: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Verify, start, watch and collect one run.
 
     Parameters
@@ -260,6 +266,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         duration plus 30 s by default.
     clock : callable
         Time source for the deadlines.
+    feed_stall : callable, optional
+        Fault injection (tests): called with each streamed record's index before it is sent.
 
     Returns
     -------
@@ -278,6 +286,11 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         if hashlib.sha256(data_path.read_bytes()).hexdigest() != data["sha256"]:
             raise InputError(f"{data_path}: does not match its manifest (sha256 differs)")
         verify_arrays(client, *read_contour_data(data_path))
+    records = None
+    if data.get("strategy") == "stream":
+        from yterm_gen.link.feed import records_from_manifest
+
+        records = records_from_manifest(manifest, manifest_path.parent)
     if not homing:
         check_homed(client, manifest)
     if not confirm():
@@ -294,6 +307,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     end_message = manifest["end_message"]
     t_start = clock()
     status = "running"
+    feed = None
     try:
         try:
             for command in manifest.get("before_servo", []):
@@ -324,11 +338,20 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     status = "timeout"
                     record["stop"] = host_stop(client, manifest, capture, record, clock)
                     break
+                if records is not None and feed is None and "YTGEN FEED" in joined:
+                    feed = _feed(client, records, heartbeat, capture, clock, feed_stall, record,
+                                 (lambda fed: progress(clock() - t_start, expected)) if progress else None)
+                    beat = clock()
+                    continue
                 if clock() - beat >= HEARTBEAT_S:
                     client.send(heartbeat)
                     beat = clock()
                 if progress is not None:
                     progress(clock() - t_start, expected)
+        except FeedLate as exc:
+            record["errors"].append(str(exc))
+            status = "fault: feed late"
+            record["stop"] = host_stop(client, manifest, capture, record, clock)
         except KeyboardInterrupt as exc:
             record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
             status = "interrupted"
@@ -340,6 +363,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     finally:
         client.on_unsolicited = None
     record["duration_s"] = clock() - t_start
+    if feed is not None:
+        record["feed"] = feed.summary()
     record["status"] = status
     record["log_lines"] = len(capture.lines)
     arrays_csv = None
@@ -347,13 +372,34 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     if status == "done" and log.get("strategy") in ("arrays", "record") and log["arrays"]:
         arrays_csv = _collect_arrays(client, log, manifest["card_profile"]["torque_unit"])
     return {"card.log": capture.text(), "arrays.csv": arrays_csv, "manifest": manifest, "run": record,
-            "status": status}
+            "status": status, "feed.csv": feed.csv() if feed is not None else None}
+
+
+def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture, clock: Callable[[], float],
+          stall: Callable[[int], None] | None, record: dict[str, Any],
+          progress: Callable[[float], None] | None) -> Any:
+    """Feed a streamed contour; a late feed takes the one stop (raised as a link error)."""
+    from yterm_gen.link.feed import Feeder, FeedError
+
+    seen = len(capture.lines)
+
+    def faulted() -> bool:
+        return any(m in line for _, line in capture.lines[seen:] for m in FAULT_MESSAGES)
+
+    baud = getattr(getattr(client, "_io", None), "baudrate", None) or 19200
+    feeder = Feeder(client, heartbeat, clock, faulted, progress=progress, stall=stall, char_time_s=10.0 / baud)
+    try:
+        return feeder.run(records)
+    except FeedError as exc:
+        record["feed"] = feeder.result.summary()
+        raise FeedLate(str(exc)) from None
 
 
 def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) -> None:
     """Write what ``ytgen run`` keeps of a run into ``folder`` (a staged one, so that all files
-    appear or none): ``card.log``, ``arrays.csv`` (recorded arrays, if any), ``manifest.json``
-    (the program's, as compiled) and ``run.json``.
+    appear or none): ``card.log``, ``arrays.csv`` (recorded arrays, if any), ``feed.csv`` (a
+    streamed contour's records: acknowledgement time and margin), ``manifest.json`` (the
+    program's, as compiled) and ``run.json``.
 
     Parameters
     ----------
@@ -369,6 +415,8 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) ->
     (folder / "card.log").write_text(result["card.log"])
     if result["arrays.csv"] is not None:
         (folder / "arrays.csv").write_text(result["arrays.csv"])
+    if result.get("feed.csv") is not None:
+        (folder / "feed.csv").write_text(result["feed.csv"])
     (folder / "manifest.json").write_text(manifest_text)
     (folder / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
 

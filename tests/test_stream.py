@@ -1,0 +1,228 @@
+"""Streamed contours (``ytgen compile --data stream``): the resident program, the host's feeder,
+and every way the feed can fail ending in the one controlled stop with the platform parked."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from yterm_gen.cli import main
+from yterm_gen.compiler.build import CompileOptions, compile_file, compile_homing
+from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
+from yterm_gen.emulator.session import run_compiled
+from yterm_gen.link.client import CardClient, open_port
+from yterm_gen.link.feed import records_from_manifest
+from yterm_gen.link.run import run_program
+from yterm_gen.link.upload import upload
+from yterm_gen.resources import data_path
+
+TM1 = data_path("motions", "tm1.csv")
+
+
+def _cli(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(main, list(args))
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    return result.exit_code, result.output
+
+
+@pytest.fixture(scope="module")
+def streamed() -> Any:
+    return compile_file(TM1, CompileOptions(data_strategy="stream"))
+
+
+def _homed(name: str, **options: str) -> tuple[Any, CardClient]:
+    model = build_model(options)
+    shared_models[name] = model
+    client = CardClient(open_port(f"ytsim://?id={name}", 19200), timeout=1.0)
+    assert run_compiled(client, model, compile_homing(CompileOptions()))["status"] == "done"
+    return model, client
+
+
+def _run(client: CardClient, model: Any, compiled: Any, **kw: Any) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, content in compiled.files.items():
+            (Path(tmp) / name).write_bytes(content)
+        upload(client, compiled.files[f"{compiled.name}.dmc"].decode("ascii"), park=compiled.manifest["park"])
+        return run_program(client, Path(tmp) / f"{compiled.name}.manifest.json", confirm=lambda: True,
+                           clock=lambda: model.sample * model.dt, **kw)
+
+
+def _parked(model: Any) -> bool:
+    return all(not model.axes[a].servo_on for a in model.leg_axes) and not model.contour_axes
+
+
+def test_streamed_program_keeps_only_the_resident_part(streamed: Any, tmp_path: Path) -> None:
+    man = streamed.manifest
+    data = man["contour"]["data"]
+    assert data["strategy"] == "stream" and data["file"] == "tm1.contour.csv"
+    program = streamed.files["tm1.dmc"].decode()
+    assert "CD " not in program.replace("DT 0;CD ", "")  # no contour record in the program
+    assert 'MG "YTGEN FEED"' in program and "JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)" in program
+    records = list(records_from_manifest(man, _write(streamed, tmp_path)))
+    assert len(records) == data["count"] == len(man["contour"]["segment_exponents"])
+    assert records[0].line.startswith("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256")  # the rest first
+    # The lines are the compiler's own plan, and each fits its window within the cap.
+    assert data["feed"]["worst_window_use"] <= 0.6
+    assert abs(sum(r.duration_s for r in records) - man["contour"]["end_sample"]
+               * man["card_profile"]["sample_period_s"]) < 1e-9
+
+
+def _write(compiled: Any, folder: Path) -> Path:
+    for name, content in compiled.files.items():
+        (folder / name).write_bytes(content)
+    return folder
+
+
+def test_compile_stream_and_check_as_a_user_runs_them(tmp_path: Path) -> None:
+    code, text = _cli("compile", "tm1", "--data", "stream", "--log", "err@100ms", "-o", str(tmp_path))
+    assert code == 0, text
+    assert "streamed by the host" in text and (tmp_path / "tm1.contour.csv").exists()
+    budget = (tmp_path / "tm1.budget.txt").read_text()
+    assert "serial feed to the card" in budget and "contour streamed by the host" in budget
+    code, text = _cli("check", str(tmp_path / "tm1.dmc"))
+    assert code == 0 and "0 errors" in text, text
+    man = json.loads((tmp_path / "tm1.manifest.json").read_text())
+    # The log was planned with the feed's acknowledgements on the same direction of the line.
+    assert "contour feed" in man["logging"]["reason"]
+
+
+def test_auto_streams_what_does_not_fit_inline_and_inline_refuses_at_once(tmp_path: Path) -> None:
+    motion = tmp_path / "drive.csv"
+    assert _cli("motion", "generate", "long-drive", "--duration", "1800", "-o", str(motion))[0] == 0
+    t0 = time.perf_counter()
+    code, text = _cli("compile", str(motion), "--data", "inline", "-o", str(tmp_path / "x"))
+    assert code == 4 and "cannot fit the program memory inline" in text and "--data stream" in text
+    assert time.perf_counter() - t0 < 60  # a sanity bound, not a benchmark (benchmarks/compile.py times it)
+    assert not (tmp_path / "x").exists()
+
+
+def test_streamed_run_on_the_emulator_with_margins_and_analysis(streamed: Any, tmp_path: Path) -> None:
+    from yterm_gen.emulator.session import run_emulated
+
+    run = run_emulated(streamed, tmp_path / "run", daq=True)
+    assert run["status"] == "done", run
+    feed = run["feed"]
+    assert feed["records"] == streamed.manifest["contour"]["data"]["count"] and feed["late"] == 0
+    assert feed["margin_min_s"] > 0.0
+    rows = np.genfromtxt(tmp_path / "run" / "feed.csv", delimiter=",", names=True)
+    assert rows.size == feed["records"] and np.all(rows["margin_s"][1:] > 0)
+    from yterm_gen import api
+
+    analysis = api.analyze(tmp_path / "run", daq=tmp_path / "run" / "daq.lvm")
+    run0 = analysis.summary["runs"][0]
+    assert run0["following_error_m"]["leg1"]["rms"] < 0.001 and run0["alignment"]
+
+
+def test_a_card_that_refuses_records_when_full_is_fed_as_well(streamed: Any, tmp_path: Path) -> None:
+    card = tmp_path / "card.toml"
+    card.write_text(data_path("cards", "smc2000.toml").read_text().replace(
+        'contour_full = { value = "wait"', 'contour_full = { value = "refuse"'))
+    compiled = compile_file(TM1, CompileOptions(data_strategy="stream", card_path=card))
+    model, client = _homed("refuse", card=str(card))
+    out = _run(client, model, compiled)
+    assert out["status"] == "done", out["run"]
+    assert out["run"]["feed"]["retries"] > 0 and out["run"]["feed"]["late"] == 0
+
+
+def test_a_feeder_that_falls_behind_ends_in_the_controlled_stop(streamed: Any) -> None:
+    model, client = _homed("late")
+
+    def stall(k: int) -> None:
+        if k == 40:
+            model.tick(0.6)  # the host is busy elsewhere for 0.6 s: the card runs out of data
+
+    out = _run(client, model, streamed, feed_stall=stall)
+    assert out["status"].startswith("fault"), out["run"]
+    said = " ".join(out["run"]["stop"])
+    assert "PARKED" in said and "every leg on its park" in said
+    assert _parked(model)
+    # The card saw it first or the host did; either way the feed stopped there.
+    assert out["run"]["feed"]["records"] <= 41
+
+
+def test_a_cut_line_mid_feed_is_caught_by_the_card_watchdog(streamed: Any) -> None:
+    model, client = _homed("cut")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = _write(streamed, Path(tmp))
+        upload(client, streamed.files["tm1.dmc"].decode("ascii"), park=streamed.manifest["park"])
+        shared_models["cut2"] = model
+        port = open_port("ytsim://?id=cut2&disconnect=2000", 19200)
+        cut_client = CardClient(port, timeout=1.0)
+        out = run_program(cut_client, folder / "tm1.manifest.json", confirm=lambda: True,
+                          clock=lambda: model.sample * model.dt)
+    assert out["status"] == "link error"
+    # Nobody talks to the card any more: its own watchdog (or feed check) stops and parks it.
+    model.tick(streamed.manifest["park"]["watchdog_s"] + streamed.manifest["park"]["stop_s"] + 5.0)
+    assert b"YTGEN WATCHDOG" in model.printed or b"YTGEN FEED LATE" in model.printed
+    assert b"YTGEN PARKED" in model.printed and _parked(model)
+
+
+def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> None:
+    """The lab's path over a real pseudo-terminal: ytgen run feeding a streamed motion, killed
+    with SIGKILL mid-feed; the card stops and parks by itself."""
+    from yterm_gen.emulator.transport import PtyTransport, serve_in_thread
+
+    build = tmp_path / "build"
+    assert _cli("compile", "tm1", "--data", "stream", "--log", "none", "-o", str(build))[0] == 0
+    assert _cli("compile", "--homing", "-o", str(build))[0] == 0
+    transport = PtyTransport(build_model({}), speed=4.0)
+    thread = serve_in_thread(transport)
+    try:
+        dev = transport.device
+        assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
+        assert _cli("run", str(build / "home.manifest.json"), "--port", dev, "-o", str(tmp_path / "h"), "--yes")[0] == 0
+        assert _cli("upload", str(build / "tm1.dmc"), "--port", dev)[0] == 0
+        proc = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"), "--port",
+                                 dev, "-o", str(tmp_path / "r"), "--yes"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        model = transport.model
+        deadline = time.monotonic() + 60
+        while not model.contour_played and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert model.contour_played, "the feed never started"
+        time.sleep(0.5)
+        proc.kill()
+        proc.communicate(timeout=10)
+        deadline = time.monotonic() + 60
+        while b"YTGEN PARKED" not in model.printed and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        transport.stop()
+        thread.join(2.0)
+    assert b"YTGEN FEED LATE" in model.printed or b"YTGEN WATCHDOG" in model.printed
+    assert b"YTGEN PARKED" in model.printed and _parked(model)
+    assert not (tmp_path / "r").exists()  # a killed run leaves no half-written folder
+
+
+def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
+    from yterm_gen.emulator.transport import PtyTransport, serve_in_thread
+
+    build = tmp_path / "build"
+    assert _cli("compile", "tm1", "--data", "stream", "--log", "pos@100ms", "-o", str(build))[0] == 0
+    assert _cli("compile", "--homing", "-o", str(build))[0] == 0
+    transport = PtyTransport(build_model({}), speed=4.0)
+    thread = serve_in_thread(transport)
+    try:
+        dev = transport.device
+        assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
+        assert _cli("run", str(build / "home.manifest.json"), "--port", dev, "-o", str(tmp_path / "h"), "--yes")[0] == 0
+        assert _cli("upload", str(build / "tm1.dmc"), "--port", dev)[0] == 0
+        code, text = _cli("run", str(build / "tm1.manifest.json"), "--port", dev, "-o", str(tmp_path / "r"), "--yes")
+    finally:
+        transport.stop()
+        thread.join(2.0)
+    assert code == 0 and "done" in text, text
+    record = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert record["feed"]["late"] == 0 and record["feed"]["margin_min_s"] > 0
+    assert (tmp_path / "r" / "feed.csv").exists()
+    code, text = _cli("analyze", str(tmp_path / "r"), "-o", str(tmp_path / "report"))
+    assert code == 0, text
