@@ -3,7 +3,11 @@
 * whole-process compile time of the combined thesis sequence (target < 1.5 s) and the in-process
   time for a 10-minute drive (which does not fit the card: its size is printed too);
 * program size and worst deviation per segmentation strategy on the combined sequence;
-* program size against tolerance (1, 4, 16, 40, 80 counts).
+* program size against tolerance (1, 4, 16, 40, 80 counts);
+* drives of 30 s, 2, 10 and 30 minutes compiled as the user runs ``ytgen compile`` (``auto``,
+  streamed when inline does not fit), each in a process of its own: wall time and peak memory
+  (targets: 30 minutes in 20 s and 400 MB), and the refusal of ``--data inline`` for the
+  30-minute one (target 3 s).
 """
 
 from __future__ import annotations
@@ -81,6 +85,33 @@ def main() -> None:
         elapsed = time.perf_counter() - t0
         print(f"BENCH compile_drive10min_seconds {elapsed:.3f} s")
         print(f"BENCH compile_drive10min_program_lines {lines_of(r)} lines  # the bundled card profile allows 999")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, seconds in (("30s", 30.0), ("2min", 120.0), ("10min", 600.0), ("30min", 1800.0)):
+            drive = Path(tmp) / f"drive{label}.csv"
+            motion_csv(long_drive(seconds, 0.01)).write(drive)
+            for data in (["auto", "inline"] if label == "30min" else ["auto"]):
+                out = subprocess.run([sys.executable, "-c", _MEASURED, str(drive), data, str(Path(tmp) / "out")],
+                                     capture_output=True, text=True, check=True).stdout.split()
+                wall, rss, what = float(out[0]), float(out[1]), out[2]
+                name = f"compile_drive{label}" + ("_inline_refusal" if data == "inline" else "")
+                print(f"BENCH {name}_seconds {wall:.2f} s  # {what}")
+                print(f"BENCH {name}_peak_memory {rss:.0f} MB")
+
+
+#: One compile as ``ytgen compile`` runs it, then its wall time, peak resident memory and outcome.
+_MEASURED = """
+import contextlib, io, resource, sys, time
+t0 = time.perf_counter()
+from yterm_gen.cli import main
+with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    try:
+        main(["compile", sys.argv[1], "-o", sys.argv[3], "--data", sys.argv[2]], standalone_mode=False)
+        what = "compiled"
+    except Exception as exc:
+        what = "refused:" + type(exc).__name__
+print(f"{time.perf_counter() - t0:.3f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} {what}")
+"""
 
 
 if __name__ == "__main__":

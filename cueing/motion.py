@@ -373,13 +373,17 @@ def long_drive(duration_s: float = 600.0, dt_s: float = 0.01, seed: int = 0) -> 
     Returns
     -------
     motion : VehicleMotion
-        Smooth piecewise-linear accelerations with yaw rate at 20 m/s.
+        Smooth piecewise-linear accelerations with yaw rate at 20 m/s: a_x in -3.6..2.7 m/s^2 and
+        a_y in -4.5..4.5 m/s^2 at knots every 2 s. The knots are bounded, so a longer drive only
+        meets more of the same combinations: the default cueing keeps every one inside the
+        platform's limits (at +-4 and +-5 m/s^2 a 30-minute drive once asked 1678.5 N of a leg
+        rated for 1676 N).
     """
     rng = np.random.default_rng(seed)
     t = _grid(duration_s, dt_s)
     knots = np.arange(0.0, duration_s + 2.0, 2.0)
-    ax = piecewise_linear(list(zip(knots, rng.uniform(-4.0, 3.0, knots.size), strict=True)), t)
-    ay = piecewise_linear(list(zip(knots, rng.uniform(-5.0, 5.0, knots.size), strict=True)), t)
+    ax = piecewise_linear(list(zip(knots, 0.9 * rng.uniform(-4.0, 3.0, knots.size), strict=True)), t)
+    ay = piecewise_linear(list(zip(knots, 0.9 * rng.uniform(-5.0, 5.0, knots.size), strict=True)), t)
     return _from_accelerations("long-drive", f"synthetic {duration_s:g} s drive, seed {seed}", t, ax, ay, ay / 20.0)
 
 

@@ -8,6 +8,7 @@ the trajectory against the continuous ratings.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -366,12 +367,12 @@ _RMS_CHECKS = ("RMS force (continuous rating)", "RMS motor torque (continuous ra
 
 def check_trajectory_blocks(
     time_s: FloatArray,
-    pose: FloatArray,
+    pose: FloatArray | Callable[[int, int], FloatArray],
     geom: PlatformGeometry,
     actuator: Actuator,
     joints: JointLimits,
     body: RigidBody | None = None,
-    block: int = 65536,
+    block: int = 16384,
 ) -> LimitSummary:
     """:func:`check_trajectory` in time blocks, keeping only maxima and violations.
 
@@ -381,8 +382,11 @@ def check_trajectory_blocks(
 
     Parameters
     ----------
-    time_s, pose, geom, actuator, joints, body
+    time_s, geom, actuator, joints, body
         As for :func:`check_trajectory`.
+    pose : (n, 6) ndarray or callable
+        The poses, or ``pose(lo, hi)`` returning those of samples ``lo`` to ``hi - 1`` (computed
+        block by block, so that the whole trajectory need never be in memory).
     block : int
         Samples per block.
 
@@ -392,7 +396,14 @@ def check_trajectory_blocks(
         Violations, peak forces, smallest stroke margins.
     """
     t = np.asarray(time_s, dtype=np.float64)
-    p = np.asarray(pose, dtype=np.float64)
+    if callable(pose):
+        poses_of = pose
+    else:
+        p = np.asarray(pose, dtype=np.float64)
+
+        def poses_of(lo: int, hi: int) -> FloatArray:
+            return p[lo:hi]
+
     n = t.size
     pad = 8
     first: dict[tuple[str, str], Violation] = {}
@@ -405,7 +416,7 @@ def check_trajectory_blocks(
     for a in range(0, n, block):
         b = min(n, a + block)
         lo, hi = max(0, a - pad), min(n, b + pad)
-        rep = check_trajectory(t[lo:hi], p[lo:hi], geom, actuator, joints, body)
+        rep = check_trajectory(t[lo:hi], poses_of(lo, hi), geom, actuator, joints, body)
         core = slice(a - lo, b - lo)
         for v in rep.violations:
             if v.check in _RMS_CHECKS or not a <= v.sample + lo < b:

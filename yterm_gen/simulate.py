@@ -38,7 +38,6 @@ from cueing.simulator import (
 from cueing.ssc import sensor_state_controller
 from cueing.vestibular import CHANNELS, VestibularModel, margin_warnings, sensor_states
 from cueing.washout import washout
-from kinematics import check_trajectory
 from yterm_gen.card import CardProfile, default_card_path, load_card_profile
 from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
@@ -243,8 +242,10 @@ def check_run_limits(result: CueingRun, poses: FloatArray, platform: Platform, a
     algorithm : str
         Name for the message.
     """
-    report = check_trajectory(result.time_s, poses, platform.geometry, platform.actuator, platform.joints,
-                              platform.moving_body("max"))
+    from kinematics.limits import check_trajectory_blocks
+
+    report = check_trajectory_blocks(result.time_s, poses, platform.geometry, platform.actuator, platform.joints,
+                                     platform.moving_body("max"))
     if not report.ok:
         v = report.violations[0]
         raise LimitError(f"{algorithm}: the trajectory leaves the platform's limits: {v.message()}; lower the "

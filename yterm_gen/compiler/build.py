@@ -333,34 +333,14 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     traj, edges = _rest_at_edges(path, traj, platform, opts)
 
     sp = profile["servo.sample_period"]
-    g = platform.geometry
-    t_ms = np.arange(0.0, traj.time_s[-1] + 0.5 * sp, sp)
-    t_ms = t_ms[t_ms <= traj.time_s[-1] + 1e-12]
-    if traj.lengths is not None:
-        # What the card plays is the 1 ms leg trajectory: its poses (direct kinematics, warm-started
-        # along the trajectory) are what the checks see, as for a pose input.
-        lengths_ms = pchip(traj.time_s, traj.lengths, t_ms)
-        fk_ms = forward_kinematics_trajectory(lengths_ms, g, time_s=t_ms,
-                                              speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
-        if fk_ms.failures:
-            k = int(np.flatnonzero(fk_ms.failed)[0])
-            raise InputError(f"{path}: the interpolated leg lengths at t = {t_ms[k]:.3f} s have no regular pose "
-                             f"(direct kinematics residual {fk_ms.residual_m[k]:.2e} m)")
-        check_t, check_p = t_ms, fk_ms.poses
-    else:
-        poses_ms = pchip(traj.time_s, traj.poses, t_ms)
-        lengths_ms = leg_lengths(poses_ms, g)
-        check_t, check_p = t_ms, poses_ms
-    # In time blocks keeping only maxima and violations: memory does not grow with the motion.
-    report = check_trajectory_blocks(check_t, check_p, g, platform.actuator, platform.joints,
-                                     platform.moving_body("max"))
+    t_ms, q, report = _servo_samples(path, traj, platform, sp)
+    check_t = t_ms
     if not report.ok:
         v = report.violations[0]
         raise LimitError(f"{path}: {v.message()}; nothing was compiled")
 
     # Thread 0 feeds the contour; the logger (thread 1) and the card watchdog share the interpreter.
     threads_active = (1 if opts.log.strategy == "none" or not opts.log.fields else 2) + 1
-    q = platform.encoder.to_counts(lengths_ms)
     if gains.error_limit_counts > profile["servo.error_limit_max"]:
         raise FitError(f"{gains.path}: error limit {gains.error_limit_counts} counts beyond "
                        f"{profile.describe('servo.error_limit_max')}")
@@ -462,6 +442,48 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 _INLINE_SEGMENT_CHARS_MIN = 18
 #: Program lines the resident part (setup, protections, handlers, moves) takes at least.
 _RESIDENT_LINES_MIN = 90
+
+
+def _servo_samples(path: Path, traj: Trajectory, platform: Platform,
+                   sp: float) -> tuple[FloatArray, FloatArray, LimitSummary]:
+    """What the card plays, at every servo sample: its times, the legs' counts, and the check of
+    every limit, computed block by block (only the counts are kept whole).
+
+    For a leg-length input the poses come from direct kinematics warm-started along the
+    trajectory; for a pose input the lengths from inverse kinematics. PCHIP is local, so each
+    block interpolates from the input samples around it alone, with the same result.
+    """
+    g = platform.geometry
+    t_ms = np.arange(0.0, traj.time_s[-1] + 0.5 * sp, sp)
+    t_ms = t_ms[t_ms <= traj.time_s[-1] + 1e-12]
+    q = np.empty((t_ms.size, 6))
+    x = traj.time_s
+    warm: list[FloatArray] = []
+
+    def poses_at(lo: int, hi: int) -> FloatArray:
+        tb = t_ms[lo:hi]
+        i0 = max(0, int(np.searchsorted(x, tb[0])) - 4)
+        i1 = min(x.size, int(np.searchsorted(x, tb[-1])) + 4)
+        if traj.lengths is not None:
+            lengths = pchip(x[i0:i1], traj.lengths[i0:i1], tb)
+            fk = forward_kinematics_trajectory(lengths, g, warm[-1] if warm else None, time_s=tb,
+                                               speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
+            if fk.failures:
+                k = int(np.flatnonzero(fk.failed)[0])
+                raise InputError(f"{path}: the interpolated leg lengths at t = {tb[k]:.3f} s have no regular pose "
+                                 f"(direct kinematics residual {fk.residual_m[k]:.2e} m)")
+            poses = fk.poses
+            warm[:] = [poses[-1]]  # near the next block's first sample (the blocks overlap)
+        else:
+            poses = pchip(x[i0:i1], traj.poses[i0:i1], tb)
+            lengths = leg_lengths(poses, g)
+        q[lo:hi] = platform.encoder.to_counts(lengths)
+        return poses
+
+    # In time blocks keeping only maxima and violations: memory does not grow with the motion.
+    report = check_trajectory_blocks(t_ms, poses_at, g, platform.actuator, platform.joints,
+                                     platform.moving_body("max"))
+    return t_ms, q, report
 
 
 def _refuse_inline_early(path: Path, profile: CardProfile) -> None:
