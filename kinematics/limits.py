@@ -382,11 +382,19 @@ def check_trajectory_blocks(
 
     Parameters
     ----------
-    time_s, geom, actuator, joints, body
-        As for :func:`check_trajectory`.
+    time_s : (n,) ndarray
+        Strictly increasing sample times [s].
     pose : (n, 6) ndarray or callable
         The poses, or ``pose(lo, hi)`` returning those of samples ``lo`` to ``hi - 1`` (computed
         block by block, so that the whole trajectory need never be in memory).
+    geom : PlatformGeometry
+        Joint coordinates and stroke [m].
+    actuator : Actuator
+        Speed, acceleration, force and torque limits.
+    joints : JointLimits
+        Joint deflection and clearance limits.
+    body : RigidBody, optional
+        Moving mass; when given, forces and torques are computed and checked.
     block : int
         Samples per block.
 

@@ -564,7 +564,6 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
         # The second record must be in before the first ends, sent only once the first is
         # acknowledged: the contour starts with the longest segment, at rest on its first point.
         pad = 1 << int(profile["contour.dt_max"])
-        q = np.vstack([np.repeat(q[:1], pad, axis=0), q])
 
     def segment(dt_lo: int) -> tuple[Segmentation, str]:
         if opts.segment_ms is not None:
@@ -576,12 +575,12 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
                                  f"n in {dt_lo}..{profile['contour.dt_max']} (feeder"
                                  + (", serial line" if strategy == "stream" else "")
                                  + f" and {profile.describe('contour.dt_max')})")
-            return segment_fixed(q, exp), f"fixed DT {exp}"
+            return segment_fixed(q, exp, pad), f"fixed DT {exp}"
         if strategy == "stream" and profile["behaviour.dt_applies"] == "play":
             # A DT sent while a record is buffered would change that record's length: one DT.
-            return segment_fixed(q, dt_lo), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
+            return segment_fixed(q, dt_lo, pad), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
         return segment_adaptive(q, opts.tolerance_counts, dt_lo, profile["contour.dt_max"],
-                                profile["contour.increment_max"]), "adaptive"
+                                profile["contour.increment_max"], pad), "adaptive"
 
     seg, mode = segment(dt_min)
     feed = None
@@ -598,7 +597,9 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
             if dt_min >= profile["contour.dt_max"] or opts.segment_ms is not None:
                 raise FitError(f"the streamed contour does not fit the serial line: record {feed.worst_record} needs "
                                f"{feed.worst_window_use:.0%} of its window at {profile['serial.baud']} baud "
-                               f"(cap {cap:.0%}, {profile.describe('serial.baud')}); raise --baud or --segment-ms")
+                               f"(cap {cap:.0%}, {profile.describe('serial.baud')})"
+                               + (f", {reply_chars} characters of it waiting behind a log line" if reply_chars else "")
+                               + "; a shorter log line (--log err@200ms, or none), a higher --baud, or --segment-ms")
             dt_min += 1
             seg, mode = segment(dt_min)
     _check_contour(path, seg, platform, profile, sp)

@@ -53,44 +53,46 @@ class Segmentation:
         return float(self.deviation.max()) if self.deviation.size else 0.0
 
 
-def pad_to_grid(q: FloatArray, multiple: int) -> FloatArray:
-    """Hold the last sample so that the length minus one is a multiple of ``multiple``.
+class _Held:
+    """The trajectory held at its first sample for ``front`` samples before it and at its last
+    after it, read a window at a time: a long trajectory is never copied to pad it."""
 
-    Parameters
-    ----------
-    q : (n, k) ndarray
-        Trajectory samples.
-    multiple : int
-        Grid in samples.
+    def __init__(self, q: FloatArray, front: int, multiple: int) -> None:
+        self.q = q
+        self.front = front
+        n = front + q.shape[0]
+        self.n = n + (-(n - 1)) % multiple
 
-    Returns
-    -------
-    q : (n', k) ndarray
-        Padded trajectory.
-    """
-    extra = (-(q.shape[0] - 1)) % multiple
-    if extra == 0:
-        return q
-    return np.vstack([q, np.repeat(q[-1:], extra, axis=0)])
+    def rows(self, k0: int, k1: int) -> FloatArray:
+        """Samples ``k0`` to ``k1`` inclusive."""
+        lo, hi = k0 - self.front, k1 + 1 - self.front
+        last = self.q.shape[0] - 1
+        if lo >= 0 and hi <= last + 1:
+            return self.q[lo:hi]
+        return self.q[np.clip(np.arange(lo, hi), 0, last)]
+
+    def at(self, idx: IntArray) -> FloatArray:
+        """The samples at these indices."""
+        return self.q[np.clip(np.asarray(idx) - self.front, 0, self.q.shape[0] - 1)]
 
 
-def _chord_deviation(q: FloatArray, k0: int, k1: int, c0: FloatArray, c1: FloatArray) -> FloatArray:
+def _chord_deviation(q: _Held, k0: int, k1: int, c0: FloatArray, c1: FloatArray) -> FloatArray:
     span = k1 - k0
     frac = (np.arange(span + 1) / span)[:, None]
     line = c0 + frac * (c1 - c0)
-    return np.max(np.abs(line - q[k0 : k1 + 1]), axis=0)
+    return np.max(np.abs(line - q.rows(k0, k1)), axis=0)
 
 
-def _finish(q: FloatArray, bounds: list[int], exps: list[int]) -> Segmentation:
+def _finish(q: _Held, bounds: list[int], exps: list[int]) -> Segmentation:
     b = np.asarray(bounds, dtype=np.int64)
-    targets = np.rint(q[b]).astype(np.int64)
-    dev = np.zeros(q.shape[1])
+    targets = np.rint(q.at(b)).astype(np.int64)
+    dev = np.zeros(q.q.shape[1])
     for i in range(b.size - 1):
         dev = np.maximum(dev, _chord_deviation(q, int(b[i]), int(b[i + 1]), targets[i], targets[i + 1]))
     return Segmentation(b, np.asarray(exps, dtype=np.int64), targets, np.diff(targets, axis=0), dev)
 
 
-def segment_fixed(q: FloatArray, exponent: int) -> Segmentation:
+def segment_fixed(q: FloatArray, exponent: int, front: int = 0) -> Segmentation:
     """Segments of one fixed length 2^exponent samples.
 
     Parameters
@@ -99,6 +101,8 @@ def segment_fixed(q: FloatArray, exponent: int) -> Segmentation:
         Exact (unrounded) counts at every servo sample; padded here by holding the last sample.
     exponent : int
         DT exponent.
+    front : int
+        Samples of rest at the first sample put before the trajectory.
 
     Returns
     -------
@@ -106,12 +110,13 @@ def segment_fixed(q: FloatArray, exponent: int) -> Segmentation:
         Boundaries every 2^exponent samples.
     """
     step = 1 << exponent
-    q = pad_to_grid(q, step)
-    bounds = list(range(0, q.shape[0], step))
-    return _finish(q, bounds, [exponent] * (len(bounds) - 1))
+    held = _Held(q, front, step)
+    bounds = list(range(0, held.n, step))
+    return _finish(held, bounds, [exponent] * (len(bounds) - 1))
 
 
-def segment_adaptive(q: FloatArray, tolerance: float, dt_min: int, dt_max: int, increment_max: int) -> Segmentation:
+def segment_adaptive(q: FloatArray, tolerance: float, dt_min: int, dt_max: int, increment_max: int,
+                     front: int = 0) -> Segmentation:
     """Greedy segmentation: at each boundary, the longest 2^n segment that stays within tolerance.
 
     A candidate segment is accepted when the chord between the rounded targets at its ends stays
@@ -128,15 +133,16 @@ def segment_adaptive(q: FloatArray, tolerance: float, dt_min: int, dt_max: int, 
         Allowed DT exponents.
     increment_max : int
         Largest |CD| increment per axis per segment.
+    front : int
+        Samples of rest at the first sample put before the trajectory (a streamed contour's).
 
     Returns
     -------
     seg : Segmentation
         Boundaries, exponents, targets and the deviation actually reached.
     """
-    q = pad_to_grid(q, 1 << dt_min)
-    n = q.shape[0]
-    rounded = np.rint(q)
+    held = _Held(q, front, 1 << dt_min)
+    n = held.n
     bounds = [0]
     exps: list[int] = []
     k = 0
@@ -146,10 +152,10 @@ def segment_adaptive(q: FloatArray, tolerance: float, dt_min: int, dt_max: int, 
             k1 = k + (1 << e)
             if k1 > n - 1:
                 continue
-            inc = rounded[k1] - rounded[k]
-            if np.any(np.abs(inc) > increment_max):
+            r0, r1 = np.rint(held.at(np.array([k, k1])))
+            if np.any(np.abs(r1 - r0) > increment_max):
                 continue
-            if e == dt_min or np.all(_chord_deviation(q, k, k1, rounded[k], rounded[k1]) <= tolerance):
+            if e == dt_min or np.all(_chord_deviation(held, k, k1, r0, r1) <= tolerance):
                 chosen = e
                 break
         if chosen is None:
@@ -158,4 +164,4 @@ def segment_adaptive(q: FloatArray, tolerance: float, dt_min: int, dt_max: int, 
         k += 1 << chosen
         bounds.append(k)
         exps.append(chosen)
-    return _finish(q, bounds, exps)
+    return _finish(held, bounds, exps)
