@@ -138,7 +138,9 @@ def test_manifest_contents(combined: object) -> None:
     assert starts[0] == 0 and all(b > a for a, b in itertools.pairwise(starts))
     for t in m["sync"]["toggles"]:
         assert t["sample"] in starts
-    json.dumps(m)
+    from yterm_gen.manifest import manifest_json
+
+    assert json.loads(manifest_json(m)) == json.loads(combined.files["combined.manifest.json"])  # type: ignore[attr-defined]
 
 
 def test_compile_is_deterministic(tmp_path: Path) -> None:

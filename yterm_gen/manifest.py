@@ -112,3 +112,34 @@ def check_manifest(doc: Any, path: Path, use: str) -> None:
         problem = check(node)
         if problem:
             raise InputError(f"{path}: key '{key}' must be {problem}, got {node!r}"[:300])
+
+
+def manifest_json(manifest: dict[str, Any]) -> str:
+    """A manifest as its file holds it: compact JSON with sorted keys and a final newline.
+
+    Long numeric series (the cueing reference, kept as arrays while compiling) are written
+    straight to text, row by row, as ``json`` would write the same numbers as lists: a long
+    motion's manifest never exists as millions of Python floats at once.
+    """
+    import json
+
+    import numpy as np
+
+    arrays: list[Any] = []
+
+    def placeholder(value: Any) -> Any:
+        if isinstance(value, np.ndarray):
+            arrays.append(value)
+            return f"\x00array{len(arrays) - 1}\x00"
+        raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+    text = json.dumps(manifest, sort_keys=True, separators=(",", ":"), default=placeholder)
+
+    def numbers(row: Any) -> str:
+        return ",".join(repr(v) if math.isfinite(v) else json.dumps(v) for v in row)
+
+    for i, arr in enumerate(arrays):
+        body = (numbers(arr.tolist()) if arr.ndim == 1 else
+                ",".join("[" + numbers(r) + "]" for r in (row.tolist() for row in arr)))
+        text = text.replace(f'"\\u0000array{i}\\u0000"', "[" + body + "]", 1)
+    return text + "\n"

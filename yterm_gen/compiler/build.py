@@ -46,6 +46,7 @@ from yterm_gen.compiler.plan import (
 from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_fixed
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import ConfigError, InputError, LimitError
+from yterm_gen.manifest import manifest_json
 from yterm_gen.platform import Platform, load_platform
 from yterm_gen.servo.model import drive_forces, torque_limit
 from yterm_gen.tables import read_table
@@ -112,7 +113,12 @@ def load_setup(opts: CompileOptions) -> tuple[Platform, CardProfile]:
 
 @dataclass
 class Compiled:
-    """The outputs of one compilation, in memory until written together."""
+    """The outputs of one compilation, in memory until written together.
+
+    ``manifest`` is the manifest file's content as a dict; its long numeric series (the cueing
+    reference) are numpy arrays, which :func:`~yterm_gen.manifest.manifest_json` writes (the
+    file in ``files`` is already written that way).
+    """
 
     name: str
     files: dict[str, bytes]
@@ -270,8 +276,10 @@ def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
     return out, edges
 
 
-def _round(a: FloatArray, digits: int) -> list[Any]:
-    return np.round(np.asarray(a, dtype=np.float64), digits).tolist()
+def _round(a: FloatArray, digits: int) -> FloatArray:
+    """Rounded for the manifest (kept as an array: :func:`~yterm_gen.manifest.manifest_json`
+    writes it)."""
+    return np.round(np.asarray(a, dtype=np.float64), digits)
 
 
 class _Fail:
@@ -410,7 +418,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     files = {
         f"{name}.dmc": program_bytes,
         f"{name}.annotated.txt": annotated_text(lines, header).encode("ascii"),
-        f"{name}.manifest.json": (json.dumps(manifest, sort_keys=True, separators=(",", ":")) + "\n").encode("ascii"),
+        f"{name}.manifest.json": manifest_json(manifest).encode("ascii"),
         f"{name}.budget.txt": budget_text.encode("ascii"),
     }
     if data_csv is not None:

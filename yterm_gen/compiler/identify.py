@@ -22,7 +22,6 @@ balance that :mod:`yterm_gen.servo.identify` fits.
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from dataclasses import replace
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 from kinematics import leg_lengths
 from yterm_gen.compiler.build import Compiled, CompileOptions, compile_file, load_setup
 from yterm_gen.compiler.plan import FitError, LogRequest
+from yterm_gen.manifest import manifest_json
 
 FloatArray = NDArray[np.float64]
 
@@ -136,7 +136,7 @@ def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 
             "record_period_s": period,
         }
         files = dict(compiled.files)
-        files[f"{name}.manifest.json"] = (json.dumps(manifest, sort_keys=True, separators=(",", ":")) + "\n").encode()
+        files[f"{name}.manifest.json"] = manifest_json(manifest).encode("ascii")
         files[f"{name}.csv"] = csv.encode("ascii")
         summary = [(f"leg {n}: {compiled.summary[0].split(' -> ', 1)[1]}, recording {', '.join(FIELDS)} of axis "
                     f"{platform.card_axes[n - 1]} every {period * 1000:g} ms ({manifest['logging']['samples']} "
