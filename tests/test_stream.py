@@ -145,8 +145,9 @@ def test_a_feeder_that_falls_behind_ends_in_the_controlled_stop(streamed: Any) -
     said = " ".join(out["run"]["stop"])
     assert "PARKED" in said and "every leg on its park" in said
     assert _parked(model)
-    # The card saw it first or the host did; either way the feed stopped there.
-    assert out["run"]["feed"]["records"] <= 41
+    # The card saw it first or the host did; either way the feed stopped there, and what it
+    # measured up to there is kept.
+    assert out["run"]["feed"]["records"] <= 41 and out["feed.csv"].count("\n") == out["run"]["feed"]["records"] + 1
 
 
 def test_a_cut_line_mid_feed_is_caught_by_the_card_watchdog(streamed: Any) -> None:

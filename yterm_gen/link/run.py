@@ -86,7 +86,11 @@ class RunError(YtgenError):
 
 
 class FeedLate(RunError):
-    """A streamed contour's feed fell behind the card."""
+    """A streamed contour's feed fell behind the card (``result``: what the feed measured)."""
+
+    def __init__(self, message: str, result: Any) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 @dataclass
@@ -350,6 +354,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     progress(clock() - t_start, expected)
         except FeedLate as exc:
             record["errors"].append(str(exc))
+            feed = exc.result
             status = "fault: feed late"
             record["stop"] = host_stop(client, manifest, capture, record, clock)
         except KeyboardInterrupt as exc:
@@ -378,7 +383,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
 def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture, clock: Callable[[], float],
           stall: Callable[[int], None] | None, record: dict[str, Any],
           progress: Callable[[float], None] | None) -> Any:
-    """Feed a streamed contour; a late feed takes the one stop (raised as a link error)."""
+    """Feed a streamed contour; a late record raises :class:`FeedLate` (the caller takes the one
+    stop)."""
     from yterm_gen.link.feed import Feeder, FeedError
 
     seen = len(capture.lines)
@@ -391,8 +397,7 @@ def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture,
     try:
         return feeder.run(records)
     except FeedError as exc:
-        record["feed"] = feeder.result.summary()
-        raise FeedLate(str(exc)) from None
+        raise FeedLate(str(exc), feeder.result) from None
 
 
 def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) -> None:
