@@ -89,7 +89,19 @@ def test_compile_stream_and_check_as_a_user_runs_them(tmp_path: Path) -> None:
     budget = (tmp_path / "tm1.budget.txt").read_text()
     assert "serial feed to the card" in budget and "contour streamed by the host" in budget
     code, text = _cli("check", str(tmp_path / "tm1.dmc"))
-    assert code == 0 and "0 errors" in text, text
+    assert code == 0 and "0 errors" in text and "streamed records, 0 problems" in text, text
+    # A record beyond the CD range is found in the contour file.
+    csv = tmp_path / "tm1.contour.csv"
+    rows = csv.read_text().splitlines()
+    rows[5] = ",".join(rows[5].split(",")[:2] + ["99999"] * 6)
+    csv.write_text("\n".join(rows) + "\n")
+    man = json.loads((tmp_path / "tm1.manifest.json").read_text())
+    import hashlib
+
+    man["contour"]["data"]["sha256"] = hashlib.sha256(csv.read_bytes()).hexdigest()
+    (tmp_path / "tm1.manifest.json").write_text(json.dumps(man))
+    code, text = _cli("check", str(tmp_path / "tm1.dmc"))
+    assert code == 1 and "record 4: CD increment beyond" in text, text
     man = json.loads((tmp_path / "tm1.manifest.json").read_text())
     # The log was planned with the feed's acknowledgements on the same direction of the line.
     assert "contour feed" in man["logging"]["reason"]

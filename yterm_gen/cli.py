@@ -619,7 +619,9 @@ def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arra
     Reports characters, case, line, label, variable and array limits, label definitions and
     references, backslashes, comments, commands outside the known set, arrays used before DM and
     expressions that rely on precedence the card does not have (it evaluates left to right).
-    Exit code 1 when there are errors (or warnings with --strict).
+    For a streamed program (its manifest beside it says so), also every record the host would
+    send from its .contour.csv: the line's length and parse, DT and CD ranges, and the contour
+    time each covers. Exit code 1 when there are errors (or warnings with --strict).
     """
     from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.dmc.lint import lint
@@ -635,10 +637,32 @@ def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arra
     for f in findings:
         click.echo(f.format(str(program)))
     errors = sum(f.severity == "error" for f in findings)
+    errors += _check_streamed(program, profile)
     warnings = len(findings) - errors
     click.echo(f"{program}: {errors} errors, {warnings} warnings against {profile.name}")
     if errors or (strict and warnings):
         raise YtgenError(f"{program}: does not pass the card check")
+
+
+def _check_streamed(program: Path, profile: Any) -> int:
+    """A streamed program's records (its manifest beside it says so): every line the host would
+    send, checked; returns the number of problems."""
+    from yterm_gen.link.feed import check_records, records_from_manifest
+
+    path = program.with_name(program.stem + ".manifest.json")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return 0
+    if manifest.get("contour", {}).get("data", {}).get("strategy") != "stream":
+        return 0
+    records = list(records_from_manifest(manifest, path.parent))
+    problems = check_records(records, profile)
+    data = manifest["contour"]["data"]
+    for k, text in problems:
+        click.echo(f"{path.parent / data['file']}:{k + 2}: error [feed] record {k}: {text}")
+    click.echo(f"{data['file']}: {len(records)} streamed records, {len(problems)} problems")
+    return len(problems)
 
 
 @main.command("tune")

@@ -227,3 +227,37 @@ class Feeder:
         if not self.faulted():
             self.client.send("YFS=0;YFE=1;" + self.heartbeat)
         return res
+
+
+def check_records(records: Iterable[Record], profile: Any) -> list[tuple[int, str]]:
+    """What is wrong with a streamed contour's records (``ytgen check``): each line must parse
+    as card commands, keep within the card's line length, use a DT in range and increments
+    within the ``CD`` range, and cover ever more contour time. Returns (record, problem) pairs."""
+    from yterm_gen.dmc.parse import parse_statement, split_top
+
+    problems: list[tuple[int, str]] = []
+    covered = -1
+    for k, rec in enumerate(records):
+        if len(rec.line) > profile["program.line_chars"]:
+            problems.append((k, f"{len(rec.line)} characters; the card takes {profile['program.line_chars']}"))
+        for part in split_top(rec.line, ";"):
+            try:
+                stmt = parse_statement(part, 0)
+            except Exception as exc:  # the parser's own message names the problem
+                problems.append((k, f"{part!r} does not parse ({exc})"))
+                continue
+            if stmt.name == "DT":
+                exp = int(stmt.args)
+                if not profile["contour.dt_min"] <= exp <= profile["contour.dt_max"]:
+                    problems.append((k, f"DT {exp} outside {profile.describe('contour.dt_min')}.."
+                                        f"{profile['contour.dt_max']}"))
+            elif stmt.name == "CD":
+                values = [int(v) for v in stmt.args.split(",") if v.strip()]
+                if any(abs(v) > profile["contour.increment_max"] for v in values):
+                    problems.append((k, f"CD increment beyond {profile.describe('contour.increment_max')}"))
+            elif part.startswith("YFT="):
+                value = int(part[4:])
+                if value <= covered:
+                    problems.append((k, f"YFT {value} does not advance (previous {covered})"))
+                covered = value
+    return problems
