@@ -233,7 +233,7 @@ def check_records(records: Iterable[Record], profile: Any) -> list[tuple[int, st
     """What is wrong with a streamed contour's records (``ytgen check``): each line must parse
     as card commands, keep within the card's line length, use a DT in range and increments
     within the ``CD`` range, and cover ever more contour time. Returns (record, problem) pairs."""
-    from yterm_gen.dmc.parse import parse_statement, split_top
+    from yterm_gen.dmc.parse import ParseError, parse_statement, split_top
 
     problems: list[tuple[int, str]] = []
     covered = -1
@@ -243,14 +243,14 @@ def check_records(records: Iterable[Record], profile: Any) -> list[tuple[int, st
         for part in split_top(rec.line, ";"):
             try:
                 stmt = parse_statement(part, 0)
-            except Exception as exc:  # the parser's own message names the problem
+            except ParseError as exc:
                 problems.append((k, f"{part!r} does not parse ({exc})"))
                 continue
             if stmt.name == "DT":
                 exp = int(stmt.args)
                 if not profile["contour.dt_min"] <= exp <= profile["contour.dt_max"]:
-                    problems.append((k, f"DT {exp} outside {profile.describe('contour.dt_min')}.."
-                                        f"{profile['contour.dt_max']}"))
+                    problems.append((k, (f"DT {exp} outside {profile.describe('contour.dt_min')}.."
+                                         f"{profile['contour.dt_max']}")))
             elif stmt.name == "CD":
                 values = [int(v) for v in stmt.args.split(",") if v.strip()]
                 if any(abs(v) > profile["contour.increment_max"] for v in values):
