@@ -27,7 +27,7 @@ from yterm_gen.link.upload import upload
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
 sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's cueing.py must not shadow cueing
-from emulated import home, run_compiled
+from emulated import following_error_mm, home, run_compiled
 
 
 def main() -> None:
@@ -56,14 +56,7 @@ def main() -> None:
     wall = time.perf_counter() - t0
     card_s = (model.sample - sample0) * model.dt
     print(f"BENCH emulator_realtime_factor {card_s / wall:.1f} x")
-    samples = np.array([s for s, _, _ in model.truth])
-    cmd = np.array([c for _, c, _ in model.truth])
-    true = np.array([t for _, _, t in model.truth])
-    # Only while the contour runs (the motion bit is high).
-    rises = [s for s, v in model.output_log if v & 1]
-    falls = [s for s, v in model.output_log if not v & 1 and s > rises[0]]
-    sel = (samples >= rises[0]) & (samples <= falls[0])
-    err_mm = (cmd[sel] - true[sel]) * res.manifest["platform"]["counts_per_m"] ** -1 * 1000.0
+    err_mm = following_error_mm(model, res.manifest)
     for leg in range(6):
         print(f"BENCH following_error_leg{leg + 1}_rms {np.sqrt(np.mean(err_mm[:, leg] ** 2)):.3f} mm")
         print(f"BENCH following_error_leg{leg + 1}_peak {np.abs(err_mm[:, leg]).max():.3f} mm")

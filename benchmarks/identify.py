@@ -36,6 +36,9 @@ from yterm_gen.servo.robust import LoadRange
 from yterm_gen.servo.tune import TuneRequest, run_tune
 from yterm_gen.servo_file import apply_to_profile, read_servo_file, servo_file_text
 
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's cueing.py must not shadow cueing
+from emulated import following_error_mm
+
 HIDDEN = {
     "thesis_reading": """schema = "ytgen-servo/1"
 platform = "colivri"
@@ -71,13 +74,7 @@ def following_error(servo: Path) -> tuple[float, float]:
     model.truth_every = 1
     if run_compiled(client, model, res)["status"] != "done":
         raise SystemExit("the combined run failed")
-    samples = np.array([s for s, _, _ in model.truth])
-    cmd = np.array([c for _, c, _ in model.truth])
-    true = np.array([t for _, _, t in model.truth])
-    rises = [s for s, v in model.output_log if v & 1]
-    falls = [s for s, v in model.output_log if not v & 1 and s > rises[0]]
-    sel = (samples >= rises[0]) & (samples <= falls[0])
-    err_mm = (cmd[sel] - true[sel]) / res.manifest["platform"]["counts_per_m"] * 1000.0
+    err_mm = following_error_mm(model, res.manifest)
     return float(np.sqrt(np.mean(err_mm**2, axis=0)).max()), float(np.abs(err_mm).max())
 
 

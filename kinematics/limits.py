@@ -289,35 +289,18 @@ def check_trajectory(
     else:
         shared_angle = np.zeros((t.size, 0))
 
-    legs = [f"leg {i + 1}" for i in range(6)]
     found: list[Violation] = []
-    lo, hi = geom.usable_min_m, geom.usable_max_m
-    short = lengths < lo
-    _collect(found, "stroke (too short)", short, lengths, lo, "m", t, legs)
-    _collect(found, "stroke (too long)", lengths > hi, lengths, hi, "m", t, legs)
-    _collect(found, "leg speed", np.abs(speed) > actuator.speed_max_m_s, speed, actuator.speed_max_m_s, "m/s", t, legs)
-    a_max = actuator.acceleration_max_m_s2
-    _collect(found, "leg acceleration", np.abs(accel) > a_max, accel, a_max, "m/s^2", t, legs)
-    _collect(found, "base joint angle", base_a > joints.base_max_rad, np.degrees(base_a),
-             float(np.degrees(joints.base_max_rad)), "deg", t, legs)
-    _collect(found, "top joint angle", top_a > joints.top_max_rad, np.degrees(top_a),
-             float(np.degrees(joints.top_max_rad)), "deg", t, legs)
-    pair_names = [f"legs {i + 1}-{j + 1}" for i, j in free]
-    _collect(found, "leg clearance", clearance < joints.clearance_min_m, clearance, joints.clearance_min_m,
-             "m", t, pair_names)
-    shared_names = [f"legs {i + 1}-{j + 1}" for i, j in shared]
-    _collect(found, "shared-joint angle", shared_angle < joints.shared_angle_min_rad, np.degrees(shared_angle),
-             float(np.degrees(joints.shared_angle_min_rad)), "deg", t, shared_names)
-
+    for name, bad, values, limit, unit, names in _checks(lengths, speed, accel, base_a, top_a, clearance,
+                                                         shared_angle, free, shared, geom, actuator, joints):
+        _collect(found, name, bad, values, limit, unit, t, names)
     forces = torques = None
     if body is not None and t.size >= 2:
         rates = pose_rates(t, p)
         forces = leg_forces(rates, geom, body)
         torques = motor_torques(forces, speed, accel, actuator)
-        _collect(found, "peak force", np.abs(forces) > actuator.force_peak_n, forces, actuator.force_peak_n,
-                 "N", t, legs)
-        _collect(found, "peak motor torque", np.abs(torques) > actuator.motor_peak_torque_n_m, torques,
-                 actuator.motor_peak_torque_n_m, "N m", t, legs)
+        for name, bad, values, limit, unit, names in _force_checks(forces, torques, actuator):
+            _collect(found, name, bad, values, limit, unit, t, names)
+        legs = [f"leg {i + 1}" for i in range(6)]
         duration = t[-1] - t[0]
         if duration > 0:
             rms_f = np.sqrt(np.trapezoid(forces**2, t, axis=0) / duration)
@@ -467,24 +450,50 @@ def check_trajectory_blocks(
 def _core_counts(rep: LimitReport, core: slice, actuator: Actuator, joints: JointLimits,
                  geom: PlatformGeometry) -> list[tuple[tuple[str, str], int]]:
     """Samples of the block's core that fail each check, per actuator or pair."""
-    legs = [f"leg {i + 1}" for i in range(6)]
     out: list[tuple[tuple[str, str], int]] = []
-
-    def add(check: str, bad: NDArray[np.bool_], names: list[str]) -> None:
-        for col in np.flatnonzero(bad.any(axis=0)):
-            out.append(((check, names[col]), int(np.count_nonzero(bad[:, col]))))
-
-    L = rep.lengths_m[core]
-    add("stroke (too short)", L < geom.usable_min_m, legs)
-    add("stroke (too long)", L > geom.usable_max_m, legs)
-    add("leg speed", np.abs(rep.leg_speed_m_s[core]) > actuator.speed_max_m_s, legs)
-    add("leg acceleration", np.abs(rep.leg_accel_m_s2[core]) > actuator.acceleration_max_m_s2, legs)
-    add("base joint angle", rep.base_angle_rad[core] > joints.base_max_rad, legs)
-    add("top joint angle", rep.top_angle_rad[core] > joints.top_max_rad, legs)
-    add("leg clearance", rep.clearance_m[core] < joints.clearance_min_m, [f"legs {i + 1}-{j + 1}" for i, j in rep.pairs])
-    add("shared-joint angle", rep.shared_angle_rad[core] < joints.shared_angle_min_rad,
-        [f"legs {i + 1}-{j + 1}" for i, j in rep.shared_pairs])
+    checks = _checks(rep.lengths_m[core], rep.leg_speed_m_s[core], rep.leg_accel_m_s2[core], rep.base_angle_rad[core],
+                     rep.top_angle_rad[core], rep.clearance_m[core], rep.shared_angle_rad[core], rep.pairs,
+                     rep.shared_pairs, geom, actuator, joints)
     if rep.forces_n is not None and rep.torques_n_m is not None:
-        add("peak force", np.abs(rep.forces_n[core]) > actuator.force_peak_n, legs)
-        add("peak motor torque", np.abs(rep.torques_n_m[core]) > actuator.motor_peak_torque_n_m, legs)
+        checks += _force_checks(rep.forces_n[core], rep.torques_n_m[core], actuator)
+    for name, bad, _, _, _, names in checks:
+        for col in np.flatnonzero(bad.any(axis=0)):
+            out.append(((name, names[col]), int(np.count_nonzero(bad[:, col]))))
     return out
+
+
+_Check = tuple[str, NDArray[np.bool_], FloatArray, "float | FloatArray", str, list[str]]
+
+
+def _checks(lengths: FloatArray, speed: FloatArray, accel: FloatArray, base_a: FloatArray, top_a: FloatArray,
+            clearance: FloatArray, shared_angle: FloatArray, free: tuple[tuple[int, int], ...] | list[tuple[int, int]],
+            shared: tuple[tuple[int, int], ...] | list[tuple[int, int]], geom: PlatformGeometry, actuator: Actuator,
+            joints: JointLimits) -> list[_Check]:
+    """Every kinematic check as (name, failing samples, values, limit, unit, column names)."""
+    legs = [f"leg {i + 1}" for i in range(6)]
+    lo, hi = geom.usable_min_m, geom.usable_max_m
+    a_max = actuator.acceleration_max_m_s2
+    return [
+        ("stroke (too short)", lengths < lo, lengths, lo, "m", legs),
+        ("stroke (too long)", lengths > hi, lengths, hi, "m", legs),
+        ("leg speed", np.abs(speed) > actuator.speed_max_m_s, speed, actuator.speed_max_m_s, "m/s", legs),
+        ("leg acceleration", np.abs(accel) > a_max, accel, a_max, "m/s^2", legs),
+        ("base joint angle", base_a > joints.base_max_rad, np.degrees(base_a), float(np.degrees(joints.base_max_rad)),
+         "deg", legs),
+        ("top joint angle", top_a > joints.top_max_rad, np.degrees(top_a), float(np.degrees(joints.top_max_rad)),
+         "deg", legs),
+        ("leg clearance", clearance < joints.clearance_min_m, clearance, joints.clearance_min_m, "m",
+         [f"legs {i + 1}-{j + 1}" for i, j in free]),
+        ("shared-joint angle", shared_angle < joints.shared_angle_min_rad, np.degrees(shared_angle),
+         float(np.degrees(joints.shared_angle_min_rad)), "deg", [f"legs {i + 1}-{j + 1}" for i, j in shared]),
+    ]
+
+
+def _force_checks(forces: FloatArray, torques: FloatArray, actuator: Actuator) -> list[_Check]:
+    """The peak force and torque checks, as :func:`_checks`."""
+    legs = [f"leg {i + 1}" for i in range(6)]
+    return [
+        ("peak force", np.abs(forces) > actuator.force_peak_n, forces, actuator.force_peak_n, "N", legs),
+        ("peak motor torque", np.abs(torques) > actuator.motor_peak_torque_n_m, torques,
+         actuator.motor_peak_torque_n_m, "N m", legs),
+    ]

@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -179,21 +180,29 @@ def test_a_cut_line_mid_feed_is_caught_by_the_card_watchdog(streamed: Any) -> No
     assert b"YTGEN PARKED" in model.printed and _parked(model)
 
 
-def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> None:
-    """The lab's path over a real pseudo-terminal: ytgen run feeding a streamed motion, killed
-    with SIGKILL mid-feed; the card stops and parks by itself."""
+def _pty_homed_and_uploaded(tmp_path: Path, log: str) -> tuple[Path, Any, threading.Thread]:
+    """tm1 streamed (with this log) and the homing program compiled; an emulated card on a real
+    pseudo-terminal, homed through it, holding tm1: what a user has before ``ytgen run``."""
     from yterm_gen.emulator.transport import PtyTransport, serve_in_thread
 
     build = tmp_path / "build"
-    assert _cli("compile", "tm1", "--data", "stream", "--log", "none", "-o", str(build))[0] == 0
+    assert _cli("compile", "tm1", "--data", "stream", "--log", log, "-o", str(build))[0] == 0
     assert _cli("compile", "--homing", "-o", str(build))[0] == 0
     transport = PtyTransport(build_model({}), speed=4.0)
     thread = serve_in_thread(transport)
+    dev = transport.device
+    assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
+    assert _cli("run", str(build / "home.manifest.json"), "--port", dev, "-o", str(tmp_path / "h"), "--yes")[0] == 0
+    assert _cli("upload", str(build / "tm1.dmc"), "--port", dev)[0] == 0
+    return build, transport, thread
+
+
+def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> None:
+    """The lab's path over a real pseudo-terminal: ytgen run feeding a streamed motion, killed
+    with SIGKILL mid-feed; the card stops and parks by itself."""
+    build, transport, thread = _pty_homed_and_uploaded(tmp_path, "none")
     try:
         dev = transport.device
-        assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
-        assert _cli("run", str(build / "home.manifest.json"), "--port", dev, "-o", str(tmp_path / "h"), "--yes")[0] == 0
-        assert _cli("upload", str(build / "tm1.dmc"), "--port", dev)[0] == 0
         proc = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"), "--port",
                                  dev, "-o", str(tmp_path / "r"), "--yes"], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
@@ -217,18 +226,9 @@ def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> Non
 
 
 def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
-    from yterm_gen.emulator.transport import PtyTransport, serve_in_thread
-
-    build = tmp_path / "build"
-    assert _cli("compile", "tm1", "--data", "stream", "--log", "pos@100ms", "-o", str(build))[0] == 0
-    assert _cli("compile", "--homing", "-o", str(build))[0] == 0
-    transport = PtyTransport(build_model({}), speed=4.0)
-    thread = serve_in_thread(transport)
+    build, transport, thread = _pty_homed_and_uploaded(tmp_path, "pos@100ms")
     try:
         dev = transport.device
-        assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
-        assert _cli("run", str(build / "home.manifest.json"), "--port", dev, "-o", str(tmp_path / "h"), "--yes")[0] == 0
-        assert _cli("upload", str(build / "tm1.dmc"), "--port", dev)[0] == 0
         code, text = _cli("run", str(build / "tm1.manifest.json"), "--port", dev, "-o", str(tmp_path / "r"), "--yes")
     finally:
         transport.stop()
