@@ -5,7 +5,8 @@ A 10-minute and a 30-minute ``long-drive`` are compiled as ``ytgen compile`` doe
 the run with its feeder and heartbeat) on an emulated card homed by its homing program, on a
 virtual-time line at 19 200 baud (every byte costs its line time). Printed per drive: the
 records fed, the smallest and the 1st-percentile margin (how long before the card would have
-run dry a record arrived), records late, retries, the run's status, and the wall time.
+run dry a record arrived), records late, retries, the run's status, the wall time, and the
+analysis of the run (its time and the worst leg's following error).
 
 ``python benchmarks/stream.py [--short]`` (``--short``: the 10-minute drive only).
 """
@@ -49,6 +50,14 @@ def main() -> None:
             print(f"BENCH stream_{label}_margin_min {1000 * (feed.get('margin_min_s') or 0):.1f} ms")
             print(f"BENCH stream_{label}_margin_p01 {1000 * (feed.get('margin_p01_s') or 0):.1f} ms")
             print(f"BENCH stream_{label}_run_wall {wall:.1f} s  # card time {run['duration_s']:.0f} s")
+            from yterm_gen import api
+
+            t0 = time.perf_counter()
+            analysis = api.analyze(Path(tmp) / "run")
+            errors = analysis.summary["runs"][0]["following_error_m"]
+            worst = max(v["rms"] for v in errors.values())
+            print(f"BENCH stream_{label}_analyze {time.perf_counter() - t0:.1f} s  # worst leg following error "
+                  f"{1000 * worst:.2f} mm rms")
 
 
 if __name__ == "__main__":

@@ -239,3 +239,29 @@ def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
     assert (tmp_path / "r" / "feed.csv").exists()
     code, text = _cli("analyze", str(tmp_path / "r"), "-o", str(tmp_path / "report"))
     assert code == 0, text
+
+
+def test_emulate_paces_the_host_bytes_at_the_baud(tmp_path: Path) -> None:
+    """ytgen emulate --baud as a process: a line reaches the card only after its characters'
+    line time has passed on the card's clock (TIME counts samples)."""
+    import serial
+
+    proc = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--speed", "10",
+                             "--baud", "1200", "--no-servo"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True)
+    try:
+        url = proc.stdout.readline().strip()  # type: ignore[union-attr]
+        link = serial.serial_for_url(url, timeout=10)
+        link.write(b"MG TIME\r")
+        first = float(link.read_until(b":").decode().strip(" \r\n:"))
+        line = ";".join(["YX=1"] * 12) + ";MG TIME"  # 67 characters and CR
+        link.write(line.encode() + b"\r")
+        reply = link.read_until(b"\n").decode()  # twelve acknowledgements, then TIME
+        link.close()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+    second = float(reply.strip(" \r\n:"))
+    ticks_per_s = 1024.0
+    # 68 characters of 10 bits at 1200 baud: 0.567 s of the card's time at least.
+    assert second - first >= 0.9 * 68 * 10 / 1200 * ticks_per_s, (first, second)

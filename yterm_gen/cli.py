@@ -791,9 +791,11 @@ def _timeout_option(func: Any) -> Any:
               show_default=True, help="Platform loads on the legs: inverse dynamics, the weight only, or none.")
 @click.option("--passenger", type=click.Choice(["none", "min", "nominal", "max"]), default="nominal",
               show_default=True, help="Passenger case of the loads (none for a commissioning run).")
+@click.option("--baud", type=click.IntRange(300, 1_000_000), default=None,
+              help="Line rate both directions run at, scaled with --speed (default: the card profile's).")
 def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, state: str,
                 daq_out: Path | None, platform_path: Path | None, card_path: Path | None,
-                servo_path: Path | None, load_kind: str, passenger: str) -> None:
+                servo_path: Path | None, load_kind: str, passenger: str, baud: int | None) -> None:
     """Emulate the SMC-2000 (the bundled card profile and platform, or --card and --platform)
     until Ctrl-C or SIGTERM.
 
@@ -827,13 +829,14 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
     model.on_event = lambda text: click.echo(text, err=True)
     if daq_out is not None:
         model.truth_every = 1
+    baud = baud or int(model.profile["serial.baud"])
     if use_pty:
-        transport: Any = PtyTransport(model, speed=speed)
+        transport: Any = PtyTransport(model, speed=speed, baud=baud)
         click.echo(transport.device, nl=True)
     else:
         host, _, port = (tcp or "").rpartition(":")
         try:
-            transport = TcpTransport(model, host or "127.0.0.1", int(port), speed=speed)
+            transport = TcpTransport(model, host or "127.0.0.1", int(port), speed=speed, baud=baud)
         except (ValueError, OSError) as exc:
             raise YtgenError(f"--tcp {tcp}: cannot listen ({exc})") from None
         click.echo(f"socket://{transport.address[0]}:{transport.address[1]}")
