@@ -135,11 +135,13 @@ def manifest_json(manifest: dict[str, Any]) -> str:
 
     text = json.dumps(manifest, sort_keys=True, separators=(",", ":"), default=placeholder)
 
-    def numbers(row: Any) -> str:
-        return ",".join(repr(v) if math.isfinite(v) else json.dumps(v) for v in row)
-
     for i, arr in enumerate(arrays):
-        body = (numbers(arr.tolist()) if arr.ndim == 1 else
-                ",".join("[" + numbers(r) + "]" for r in (row.tolist() for row in arr)))
+        if not np.isfinite(arr).all() or arr.ndim > 2:
+            body = json.dumps(arr.tolist(), separators=(",", ":"))[1:-1]
+        elif arr.ndim == 1:
+            body = ",".join(map(repr, arr.tolist()))  # as json writes a float: its repr
+        else:
+            row = "[" + ",".join(["%r"] * arr.shape[1]) + "]"
+            body = ",".join(row % tuple(r) for r in arr.tolist())
         text = text.replace(f'"\\u0000array{i}\\u0000"', "[" + body + "]", 1)
     return text + "\n"
