@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -148,3 +150,11 @@ def test_module_entry_point() -> None:
     proc = subprocess.run([sys.executable, "-m", "yterm_gen", "--version"], capture_output=True, text=True,
                           check=False)
     assert proc.returncode == 0 and __version__ in proc.stdout
+
+
+def test_help_imports_no_numpy() -> None:
+    """``ytgen --help`` answers without the numerical stack: commands import what they use when
+    they run (its time is in benchmarks/cli.py)."""
+    code = "import sys, yterm_gen.cli; print(sorted(m for m in ('numpy', 'scipy', 'kinematics') if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]", proc.stdout

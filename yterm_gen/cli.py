@@ -9,16 +9,19 @@ from __future__ import annotations
 import contextlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from kinematics import KinematicsError
 from yterm_gen import __version__
 from yterm_gen.errors import YtgenError
-from yterm_gen.platform import Platform, load_platform
 from yterm_gen.resources import default_platform_path
-from yterm_gen.tables import atomic_write
+
+if TYPE_CHECKING:
+    from yterm_gen.platform import Platform
+
+# Commands import what they use when they run (numpy, the kinematics, the compiler...), so that
+# ``ytgen --help`` and a usage error answer at once.
 
 #: Cueing algorithms (yterm_gen.simulate.ALGORITHM_NAMES describes them; a test keeps the two equal).
 CUEING_ALGORITHMS = ("cwa", "ssc", "ssc-cascade", "mpc", "mpc-causal")
@@ -38,8 +41,14 @@ class YtgenGroup(click.Group):
             return super().invoke(ctx)
         except YtgenError as exc:
             raise _ErrorToLine(str(exc), exc.exit_code) from None
-        except KinematicsError as exc:
-            raise _ErrorToLine(str(exc), 1) from None
+        except Exception as exc:
+            import sys
+
+            kinematics = sys.modules.get("kinematics.geometry")
+            # A kinematics error can only come from a command that imported the kinematics.
+            if kinematics is not None and isinstance(exc, kinematics.KinematicsError):
+                raise _ErrorToLine(str(exc), 1) from None
+            raise
 
 
 def _platform_option(func: Any) -> Any:
@@ -58,6 +67,8 @@ def _servo_option(func: Any) -> Any:
 
 
 def _load(platform_path: Path | None, servo_path: Path | None = None) -> Platform:
+    from yterm_gen.platform import load_platform
+
     return load_platform(platform_path or default_platform_path(), servo=servo_path)
 
 
@@ -600,6 +611,7 @@ def identify_cmd(runs: tuple[Path, ...], platform_path: Path | None, card_path: 
     doc = servo_document(result, plat, profile, folders)
     header = [f"ytgen {__version__} identify: actuator model of {plat.name} from {len(folders)} excitation run(s).",
               "Use it with --servo (compile, tune, emulate, simulate); docs/tune.md."]
+
     atomic_write(output, servo_file_text(doc, header))
     for line in result.lines:
         click.echo(line, err=line.startswith("warning: "))
@@ -989,6 +1001,8 @@ def probe_cmd(port: str, baud: int | None, output: Path) -> None:
     with client:
         updated, report = probe(client, load_card_profile(default_card_path()), port,
                                 baud or profile["serial.baud"])
+    from yterm_gen.tables import atomic_write
+
     atomic_write(output, profile_toml(updated, report))
     click.echo(f"firmware: {report['firmware']}")
     for operand, value in report["answers"].items():
@@ -1027,6 +1041,8 @@ def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: floa
         result = commission(client, bundled, time_probe_s=time_probe_s, torque_axis=torque_axis)
     measured = commissioned_profile(bundled, result, port)
     report = report_text(bundled, result, port)
+    from yterm_gen.tables import atomic_write
+
     atomic_write(output, card_profile_toml(measured, [
         f"Card profile written by ytgen commission on {port}: settled facts say \"measured\".",
         f"Left open: {', '.join(result.unsettled) or 'none'}"]))
@@ -1110,6 +1126,8 @@ def calibrate_cmd(tilts: Path, output: Path, daq_config: Path | None) -> None:
 
     daq = load_daq(daq_config or default_daq_path())
     fits = fit_tilts(tilts, daq)
+    from yterm_gen.tables import atomic_write
+
     atomic_write(output, calibrated_daq_toml(daq, fits, tilts.name))
     load_daq(output)  # what was written must load
     click.echo(f"{'channel':>10} {'bias V':>10} {'sensitivity':>18} {'std error':>10} {'residual rms V':>15} "
