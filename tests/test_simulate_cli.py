@@ -89,6 +89,17 @@ def test_simulate_is_deterministic(simulated: tuple[Path, str], tmp_path: Path) 
         assert (again / name).read_bytes() == (out / name).read_bytes(), name
 
 
+def test_simulate_no_report_writes_the_rest_alike(simulated: tuple[Path, str], tmp_path: Path) -> None:
+    out, _ = simulated
+    bare = tmp_path / "bare"
+    code, text = run("simulate", str(data_path("motions", "combined.csv")), "-o", str(bare), "--stroke-use", "0.6",
+                     "--no-report")
+    assert code == 0, text
+    assert not (bare / "report.html").exists() and "report.html" not in text
+    for name in ("summary.json", "cwa_pose.csv", "ssc_sensors.csv"):
+        assert (bare / name).read_bytes() == (out / name).read_bytes(), name
+
+
 def test_simulate_refuses_a_trajectory_outside_the_limits(tmp_path: Path) -> None:
     params = tmp_path / "ssc.toml"
     text = data_path("cueing", "ssc.toml").read_text()

@@ -136,9 +136,9 @@ class Simulation:
 
         return _frame(sensors_csv(self.result(algorithm), self.unit).text)
 
-    def write(self, folder: str | Path) -> list[str]:
-        """Write what ``ytgen simulate`` writes into ``folder`` (all files or none); returns their names."""
-        from yterm_gen.report import simulate_report
+    def write(self, folder: str | Path, report: bool = True) -> list[str]:
+        """Write what ``ytgen simulate`` writes into ``folder`` (all files or none); returns their
+        names. ``report=False`` leaves out ``report.html`` (its figures are most of the time)."""
         from yterm_gen.simulate import json_ready, pose_csv, sensors_csv
         from yterm_gen.tables import staged_outputs
 
@@ -151,7 +151,10 @@ class Simulation:
             for res in self.results:
                 pose_csv(res).write(stage / f"{res.name}_pose.csv")
                 sensors_csv(res, self.unit).write(stage / f"{res.name}_sensors.csv")
-            (stage / "report.html").write_text(simulate_report(self.summary, self.results))
+            if report:
+                from yterm_gen.report import simulate_report
+
+                (stage / "report.html").write_text(simulate_report(self.summary, self.results))
             names = sorted(p.name for p in stage.iterdir())
         return names
 

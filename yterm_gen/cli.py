@@ -363,18 +363,20 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
               help="Also score every algorithm with this vestibular model (repeatable): cross-model "
                    "evaluation, in summary.json under cross_model and in the report.")
 @_servo_option
+@click.option("--no-report", is_flag=True, help="Leave out OUT/report.html (its figures take most of the time).")
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
              rotation_centre: tuple[float, float, float], cueing_params: tuple[Path, ...], cwa_params: Path | None,
              ssc_params: Path | None, mpc_params: Path | None, alpha: float, beta: float, platform_model: bool,
-             gains_path: Path | None, eval_models: tuple[str, ...], servo_path: Path | None) -> None:
+             gains_path: Path | None, eval_models: tuple[str, ...], servo_path: Path | None,
+             no_report: bool) -> None:
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
     deg/s), or a bundled motion's name (ytgen motion list). Writes OUT/summary.json (schema in docs/simulate.md), OUT/<algorithm>_pose.csv,
-    OUT/<algorithm>_sensors.csv and OUT/report.html, all at once or not at all, byte-identical for
-    the same input; with a predictive algorithm its solve times go to OUT/timings.json. A trajectory
-    that would leave the platform's limits is refused (exit code 3).
+    OUT/<algorithm>_sensors.csv and OUT/report.html (not with --no-report), all at once or not at
+    all, byte-identical for the same input; with a predictive algorithm its solve times go to
+    OUT/timings.json. A trajectory that would leave the platform's limits is refused (exit code 3).
     """
     from yterm_gen import api
     from yterm_gen.progress import Progress
@@ -386,7 +388,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
         cueing_params=_params_files(cueing_params, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params}),
         platform_model=platform_model, gains=gains_path, alpha=alpha, beta=beta, eval_models=eval_models,
         platform=platform_path, progress=Progress("simulate").update, servo=servo_path)
-    sim.write(output)
+    sim.write(output, report=not no_report)
     doc, timings = sim.summary, sim.timings
     for w in doc["margin_warnings"]:
         click.echo(f"warning: {w}", err=True)
@@ -395,7 +397,8 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     for name, t in (timings or {}).get("algorithms", {}).items():
         click.echo(f"{name}: QP solve {1e3 * t['solve_time_mean_s']:.1f} ms mean, {1e3 * t['solve_time_max_s']:.1f} ms "
                    f"max, {t['real_time_factor']:.2f}x real time (timings.json)")
-    click.echo(f"-> {output}/summary.json, report.html" + (", timings.json" if timings else ""))
+    click.echo(f"-> {output}/summary.json" + ("" if no_report else ", report.html")
+               + (", timings.json" if timings else ""))
 
 
 def _log_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple[tuple[str, ...], float]:
