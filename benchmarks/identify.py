@@ -115,14 +115,21 @@ def main() -> None:
             print(f"BENCH following_error_{case}_identified_peak {peak:.3f} mm (thesis Fig 2.8: near 3)")
             ident_plat = load_platform(default_platform_path(), servo=servo)
             ident_prof = apply_to_profile(profile, read_servo_file(servo))
-            out = run_tune(ident_plat, ident_prof, TuneRequest(CardGains(12.9, 290), LoadRange(10, 45, 80, "bench"),
-                                                               0.014, False, "thesis", 0, 1.0, 16384))
             import json
 
-            doc = json.loads(out["summary.json"])
-            gamma = doc["requested"]["gamma_min_pointwise"]
-            print(f"BENCH tune_{case}_identified_gamma {100 * gamma if gamma is not None else float('nan'):.2f} % "
-                  "(thesis 1.4)")
+            from yterm_gen.errors import YtgenError
+
+            for lo in (10.0, 20.0):
+                try:
+                    out = run_tune(ident_plat, ident_prof, TuneRequest(
+                        CardGains(12.9, 290), LoadRange(lo, 0.5 * (lo + 80.0), 80.0, "bench"), 0.014, False, "thesis",
+                        0, 1.0, 16384))
+                except YtgenError as exc:
+                    print(f"BENCH tune_{case}_{lo:g}_80kg_identified_gamma nan %  # {exc}")
+                    continue
+                gamma = json.loads(out["summary.json"])["requested"]["gamma_min_pointwise"]
+                print(f"BENCH tune_{case}_{lo:g}_80kg_identified_gamma "
+                      f"{100 * gamma if gamma is not None else float('nan'):.2f} % (thesis 1.4)")
 
 
 if __name__ == "__main__":

@@ -136,6 +136,11 @@ def test_cli_identify_writes_a_servo_file_that_compile_and_tune_use(hidden_a: tu
     plat = load_platform(default_platform_path(), servo=out)
     assert plat.amplifier_gain.status == "identified" and list(amplifier_torque_per_volt(plat)) == ["N*m/V"]
     assert plat.coulomb_friction_n_m == pytest.approx(0.03, rel=0.1)
+    # The model the servo file sets up has the hidden loop delay (one sample beyond the hold).
+    from yterm_gen.servo_file import load_with_servo
+
+    identified = axis_parameters(*load_with_servo(default_platform_path(), default_card_path(), out))
+    assert identified.delay_samples == 1 and identified.gain_scale == 1.0
     # compile --servo: the manifest names the file, and TL follows the one identified reading.
     build = tmp_path / "build"
     proc = run_cli("compile", "tm1", "-o", str(build), "--servo", str(out))
@@ -143,8 +148,11 @@ def test_cli_identify_writes_a_servo_file_that_compile_and_tune_use(hidden_a: tu
     man = json.loads((build / "tm1.manifest.json").read_text())
     assert man["servo"]["file"] == "servo.toml"
     assert list(man["drive"]["force_at_tl_n"]) == ["N*m/V"]
-    # tune --servo: the identified gain scale (1) and delay are the model's.
+    # tune --servo: the identified gain scale (1) and delay are the model's. With both, the
+    # thesis's gains lose stability at the lightest load of the default range, and tune says so.
     proc = run_cli("tune", "-o", str(tmp_path / "tune"), "--servo", str(out))
+    assert proc.returncode != 0 and "1 extra sample(s) of delay, gain scale 1" in proc.stderr, proc.stderr
+    proc = run_cli("tune", "-o", str(tmp_path / "tune"), "--servo", str(out), "--mass-range", "20,80")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "tune" / "summary.json").read_text())
     assert summary["axis"]["gain_scale"] == 1.0

@@ -277,11 +277,15 @@ def parse_section(
 
 
 def toml_value(v: Any) -> str:
-    """A TOML literal for a bool, number, string or list of those."""
+    """A TOML literal for a bool, number, string, or a list or inline table of those."""
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
+    if isinstance(v, int):
+        return repr(int(v))
+    if isinstance(v, float):
+        return repr(float(v))  # a numpy float64 too (its own repr is not TOML)
     if isinstance(v, list):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
     return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'

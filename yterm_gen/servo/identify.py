@@ -168,6 +168,7 @@ def read_run(folder: Path) -> LegRecord:
 def weight_torque(rec: LegRecord, platform: Platform) -> FloatArray:
     """The load torque of the platform's weight on the recorded leg [N m], at each sample."""
     from kinematics import leg_forces
+    from kinematics.dynamics import motor_torques
     from kinematics.fk import forward_kinematics_trajectory
     from kinematics.rotation import rpy_to_matrix
     from kinematics.trajectory import PoseRates
@@ -183,9 +184,9 @@ def weight_torque(rec: LegRecord, platform: Platform) -> FloatArray:
     n = rec.time_s.size
     z = np.zeros((n, 3))
     rest = PoseRates(rec.time_s, fk.poses[:, :3], rpy_to_matrix(fk.poses[:, 3:]), z, z, z, z)
-    force = leg_forces(rest, platform.geometry, platform.platform_body)[:, i]
-    a = platform.actuator
-    return force * float(enc.direction[i]) / (a.radians_per_metre * a.efficiency)
+    forces = leg_forces(rest, platform.geometry, platform.platform_body)
+    still = np.zeros_like(forces)  # at rest: the screw's share of the force alone
+    return motor_torques(forces, still, still, platform.actuator)[:, i] * float(enc.direction[i])
 
 
 def _gain_scale(rec: LegRecord, dac_v_per_lsb: float, clip_v: float) -> tuple[float, int]:
@@ -221,7 +222,6 @@ def _columns(rec: LegRecord, load: FloatArray, g: float, dac: float, after: bool
     def smooth(x: FloatArray, deriv: int = 0) -> FloatArray:
         return np.asarray(savgol_filter(x, window, SMOOTH_ORDER, deriv=deriv, delta=dt), dtype=float)
 
-    cpr = 1.0
     theta = rec.position_counts
     ref = rec.position_counts + rec.error_counts
     if after:
@@ -232,8 +232,8 @@ def _columns(rec: LegRecord, load: FloatArray, g: float, dac: float, after: bool
     # e - e_prev over one sample is T e' half a sample back.
     u = g * dac * (rec.kp * e + rec.kd * T * (de - 0.5 * T * dde))
     v = np.interp(rec.time_s - (0.5 + delay) * T, rec.time_s, u)
-    omega = smooth(theta, 1) / cpr
-    A = np.column_stack([smooth(theta, 2) / cpr, omega, smooth(np.sign(omega)), smooth(load)])
+    omega = smooth(theta, 1)
+    A = np.column_stack([smooth(theta, 2), omega, smooth(np.sign(omega)), smooth(load)])
     use = np.abs(omega) > STICK_COUNTS_S
     edge = window + 8
     use[:edge] = False
@@ -300,7 +300,7 @@ def fit_leg(rec: LegRecord, platform: Platform, profile: CardProfile) -> LegFit:
         cov = s2 * np.linalg.inv(As.T @ As) / np.outer(scale, scale)
     except np.linalg.LinAlgError:
         cov = np.full((4, 4), np.inf)
-    k = 1.0 / beta[3]
+    k = float(1.0 / beta[3])
     # From beta = (J, c, tau_c, 1) / k_a (positions in counts) to SI, intervals by the delta method.
     jac = np.array([[0, 0, 0, -k * k], [k, 0, 0, -beta[0] * k * k], [0, k, 0, -beta[1] * k * k],
                     [0, 0, k, -beta[2] * k * k]])
@@ -408,7 +408,7 @@ def _lines(res: Identified, platform: Platform, gain: float) -> list[str]:
 
 def servo_document(res: Identified, platform: Platform, profile: CardProfile, folders: list[Path]) -> dict[str, Any]:
     """The servo file's document (:func:`yterm_gen.servo_file.servo_file_text` writes it)."""
-    T = float(profile["servo.sample_period"])
+    T = float(profile["servo.sample_period"])  # for the delay's note
     src = "ytgen identify of " + ", ".join(f.name for f in folders)
     assumed = (f"assumes the platform file's mass {platform.platform_body.mass_kg:g} kg and screw efficiency "
                f"{platform.actuator.efficiency:g} (the weight sets the scale)")
@@ -432,8 +432,6 @@ def servo_document(res: Identified, platform: Platform, profile: CardProfile, fo
                      "delay_s": float(f"{f.delay_s:.6g}"), "delay_ci95": float(f"{f.ci['delay_s']:.3g}"),
                      "residual_rms_n_m": float(f"{f.residual_rms_n_m:.4g}"), "explained": round(f.explained, 5),
                      "moving_samples": f.moving_samples, "travel_m": round(f.travel_m, 6)})
-    # The delay beyond the DAC's one-sample hold (half a sample on average) is the model's.
-    beyond = max(0.0, res.delay_s - 0.5 * T)
     return {
         "schema": "ytgen-servo/1",
         "platform": platform.name,
@@ -442,9 +440,9 @@ def servo_document(res: Identified, platform: Platform, profile: CardProfile, fo
         "amplifier": {
             "gain": {"value": float(f"{res.torque_per_volt:.6g}"), "unit": "N*m/V", "status": "identified",
                      "note": unit_note},
-            "delay": {"value": float(f"{beyond:.6g}"), "unit": "s", "status": "identified",
-                      "note": f"{res.delay_s * 1e3:.3f} ms from the DAC code to the torque, less the half sample of "
-                              f"the hold; {note}"},
+            "delay": {"value": float(f"{res.delay_s:.6g}"), "unit": "s", "status": "identified",
+                      "note": f"whole servo samples ({T * 1e3:.4g} ms each) from the DAC code to the torque beyond "
+                              f"the DAC's one-sample hold; {note}"},
         },
         "motor": {
             "viscous_friction": {"value": float(f"{res.viscous_friction:.6g}"), "unit": "N*m*s/rad",
