@@ -71,6 +71,8 @@ def test_streamed_program_keeps_only_the_resident_part(streamed: Any, tmp_path: 
     records = list(records_from_manifest(man, _write(streamed, tmp_path)))
     assert len(records) == data["count"] == len(man["contour"]["segment_exponents"])
     assert records[0].line.startswith("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256")  # the rest first
+    # Every planned sync toggle rides on a record.
+    assert sum(";SB " in r.line or ";CB " in r.line for r in records) == len(man["sync"]["toggles"])
     # The lines are the compiler's own plan, and each fits its window within the cap.
     assert data["feed"]["worst_window_use"] <= 0.6
     assert abs(sum(r.duration_s for r in records) - man["contour"]["end_sample"]
@@ -265,3 +267,24 @@ def test_emulate_paces_the_host_bytes_at_the_baud(tmp_path: Path) -> None:
     ticks_per_s = 1024.0
     # 68 characters of 10 bits at 1200 baud: 0.567 s of the card's time at least.
     assert second - first >= 0.9 * 68 * 10 / 1200 * ticks_per_s, (first, second)
+
+
+def test_a_card_that_never_takes_a_record_ends_the_feed() -> None:
+    """Refused again and again (the first record too: a card not in contour mode), the feeder
+    gives up after 2 s instead of asking for ever."""
+    from yterm_gen.link.client import CardCommandError
+    from yterm_gen.link.feed import Feeder, FeedError, Record
+
+    now = [0.0]
+
+    class Refusing:
+        def send(self, line: str) -> list[str]:
+            raise CardCommandError(line, 6, "Number out of range")
+
+    def wait(seconds: float) -> None:
+        now[0] += seconds
+
+    feeder = Feeder(Refusing(), "YHB=20", lambda: now[0], lambda: False, wait=wait)
+    with pytest.raises(FeedError, match="has not taken record 0"):
+        feeder.run([Record("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256", 0.25)])
+    assert 2.0 < now[0] < 2.1 and feeder.result.records == 0

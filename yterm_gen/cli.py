@@ -712,7 +712,7 @@ def tune_cmd(gains_spec: str, mass_range: str, gamma: float, search: bool, weigh
     discrete closed-loop pole radii, and the same for the other gain scale, the other uncertainty
     weight, one more sample of delay and the other reading of the amplifier gain.
     """
-    from yterm_gen.card import default_card_path, load_card_profile
+    from yterm_gen.card import default_card_path
     from yterm_gen.compiler.gains import default_gains_path, load_gains
     from yterm_gen.servo.model import CardGains
     from yterm_gen.servo.robust import LoadRange
@@ -727,11 +727,10 @@ def tune_cmd(gains_spec: str, mass_range: str, gamma: float, search: bool, weigh
 
     if not (math.isfinite(kp) and math.isfinite(kd)) or kp <= 0 or kd < 0:
         raise click.BadParameter(f"KP must be a finite number > 0 and KD >= 0, got {gains_spec!r}", param_hint="--gains")
-    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+    from yterm_gen.servo_file import load_with_servo
 
-    plat = _load(platform_path, servo_path)
-    profile = apply_to_profile(load_card_profile(card_path or default_card_path()),
-                               read_servo_file(servo_path) if servo_path else None)
+    plat, profile = load_with_servo(platform_path or default_platform_path(), card_path or default_card_path(),
+                                    servo_path)
     problem = CardGains(kp, kd).unit_problem(profile)
     if problem is not None:
         hint = "" if problem.kd is None else f"; give --gains {kp:g},{problem.kd:.4g}"

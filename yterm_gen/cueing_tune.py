@@ -78,7 +78,7 @@ def param_file_text(algorithm: str, base: Path, multipliers: dict[str, float], n
             q["value"] = [round(float(x), 6) for x in v] if v.ndim else round(float(v), 6)
             q["status"] = "tuned"
             q["note"] = f"{multipliers[key]:.4f} x the value of {base.name}"
-        out.append(f"{key} = {{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in q.items()) + " }")
+        out.append(f"{key} = {toml_value(q)}")
     return "\n".join(out) + "\n"
 
 

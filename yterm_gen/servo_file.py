@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from yterm_gen.config import check_keys, read_toml
+from yterm_gen.config import check_keys, read_toml, toml_value
 from yterm_gen.errors import ConfigError
 
 SCHEMA_ID = "ytgen-servo/1"
@@ -119,29 +119,22 @@ def read_servo_file(path: Path) -> ServoFile:
                      legs)
 
 
+def load_with_servo(platform_path: Path, card_path: Path, servo_path: Path | None) -> tuple[Any, Any]:
+    """The platform and card profile, with the servo file (if any) over both."""
+    from yterm_gen.card import load_card_profile
+    from yterm_gen.platform import load_platform
+
+    servo = read_servo_file(servo_path) if servo_path is not None else None
+    return (load_platform(platform_path, servo=servo_path),
+            apply_to_profile(load_card_profile(card_path), servo))
+
+
 def apply_to_profile(profile: Any, servo: ServoFile | None) -> Any:
     """The card profile with the servo file's gain scale (unchanged without one)."""
     if servo is None or servo.gain_scale is None:
         return profile
     return profile.with_fact("servo.gain_scale", servo.gain_scale["value"], servo.gain_scale.get("status", "measured"),
                              servo.gain_scale.get("source", f"ytgen identify ({servo.path.name})"))
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        text = f"{v:.6g}"
-        return text if any(c in text for c in ".en") else text + ".0"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {v!r} to TOML")
 
 
 def servo_file_text(doc: dict[str, Any], header: list[str]) -> str:
@@ -165,10 +158,10 @@ def servo_file_text(doc: dict[str, Any], header: list[str]) -> str:
     arrays = {k: v for k, v in doc.items() if isinstance(v, list) and v and all(isinstance(x, dict) for x in v)}
     for k, v in doc.items():
         if k not in tables and k not in arrays:
-            out.append(f"{k} = {_value(v)}")
+            out.append(f"{k} = {toml_value(v)}")
     for name, table in tables.items():
-        out += ["", f"[{name}]"] + [f"{k} = {_value(v)}" for k, v in table.items()]
+        out += ["", f"[{name}]"] + [f"{k} = {toml_value(v)}" for k, v in table.items()]
     for name, rows in arrays.items():
         for row in rows:
-            out += ["", f"[[{name}]]"] + [f"{k} = {_value(v)}" for k, v in row.items()]
+            out += ["", f"[[{name}]]"] + [f"{k} = {toml_value(v)}" for k, v in row.items()]
     return "\n".join(out) + "\n"

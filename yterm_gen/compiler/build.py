@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from kinematics import forward_kinematics_trajectory, leg_lengths
 from kinematics.limits import LimitSummary, check_trajectory_blocks
 from yterm_gen import __version__
-from yterm_gen.card import CardProfile, load_card_profile
+from yterm_gen.card import CardProfile
 from yterm_gen.compiler.assemble import (
     Line,
     annotated_text,
@@ -47,7 +47,7 @@ from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_f
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import ConfigError, InputError, LimitError
 from yterm_gen.manifest import manifest_json
-from yterm_gen.platform import Platform, load_platform
+from yterm_gen.platform import Platform
 from yterm_gen.servo.model import drive_forces, torque_limit
 from yterm_gen.tables import read_table
 from yterm_gen.trajectories import is_length_table, is_pose_table, poses_from_table, read_lengths
@@ -101,11 +101,9 @@ class CompileOptions:
 
 def load_setup(opts: CompileOptions) -> tuple[Platform, CardProfile]:
     """The platform and card profile of ``opts``, with its servo file applied."""
-    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+    from yterm_gen.servo_file import load_with_servo
 
-    servo = read_servo_file(opts.servo_path) if opts.servo_path is not None else None
-    platform = load_platform(opts.platform_path, servo=opts.servo_path)
-    profile = apply_to_profile(load_card_profile(opts.card_path), servo)
+    platform, profile = load_with_servo(opts.platform_path, opts.card_path, opts.servo_path)
     if opts.baud is not None:
         profile = profile.with_baud(opts.baud)
     return platform, profile
@@ -270,10 +268,16 @@ def _rest_at_edges(path: Path, traj: Trajectory, platform: Platform,
         t, poses, edges = rest_at_edges(traj.time_s, traj.poses, lambda x: leg_lengths(x, g),
                                         accel_m_s2=opts.edge_accel_m_s2)
         out = replace(traj, time_s=t - t[0], poses=poses, input_duration_s=traj.duration_s)
-    if traj.cueing is not None and edges.lead_in_s:
-        ref = traj.cueing["reference"]
-        ref["time_s"] = _round(np.asarray(ref["time_s"]) + edges.lead_in_s, 4)
+    if edges.lead_in_s:
+        _delay_reference(traj, edges.lead_in_s)
     return out, edges
+
+
+def _delay_reference(traj: Trajectory, seconds: float) -> None:
+    """The cueing reference (if any) moved later by rest added before the trajectory."""
+    if traj.cueing is not None:
+        ref = traj.cueing["reference"]
+        ref["time_s"] = _round(np.asarray(ref["time_s"]) + seconds, 4)
 
 
 def _round(a: FloatArray, digits: int) -> FloatArray:
@@ -379,13 +383,10 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     text, lines, version, mode = built.text, built.lines, built.version, built.mode
     strategy, feeder_time = built.strategy, built.feeder_time
     if built.pad:
-        pad_s = built.pad * sp
         from dataclasses import replace as _replace
 
-        edges = _replace(edges, lead_in_s=edges.lead_in_s + pad_s)
-        if traj.cueing is not None:
-            ref = traj.cueing["reference"]
-            ref["time_s"] = _round(np.asarray(ref["time_s"]) + pad_s, 4)
+        edges = _replace(edges, lead_in_s=edges.lead_in_s + built.pad * sp)
+        _delay_reference(traj, built.pad * sp)
     if findings:
         shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
         hint = ("" if profile["contour.array_arguments"] else
@@ -530,8 +531,6 @@ class _Built:
     log: LogPlan
     lead: dict[str, Any]
     neutral: NDArray[np.int64]
-    first: NDArray[np.int64]
-    contour_s: float
     text: str
     lines: list[Line]
     version: int
@@ -640,8 +639,7 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
                            f"shortest here ({shortest * 1000:.0f} ms); a larger --tolerance")
     text, lines, version, findings = _build_program(templates, name, platform, profile, gains, seg, sync, log, lead,
                                                     neutral, first, tl, tl_note, opts, contour_s, program)
-    return _Built(program, seg, mode, sync, log, lead, neutral, first, contour_s, text, lines, version, findings,
-                  feeder_time, feed, pad)
+    return _Built(program, seg, mode, sync, log, lead, neutral, text, lines, version, findings, feeder_time, feed, pad)
 
 
 def _output_name(given: str | None, default: str) -> str:

@@ -34,6 +34,7 @@ from kinematics import leg_lengths
 from yterm_gen.compiler.build import Compiled, CompileOptions, compile_file, load_setup
 from yterm_gen.compiler.plan import FitError, LogRequest
 from yterm_gen.manifest import manifest_json
+from yterm_gen.tables import format_columns
 
 FloatArray = NDArray[np.float64]
 
@@ -75,12 +76,6 @@ def excitation_offsets(spec: dict[str, float] | None = None) -> tuple[FloatArray
     return t, up - down + e["chirp_amplitude_m"] * taper * np.sin(phase)
 
 
-def _lengths_csv(t: FloatArray, lengths: FloatArray) -> str:
-    head = "time (s)," + ",".join(f"leg{i + 1} (m)" for i in range(6))
-    rows = "".join(f"{ti:.3f}," + ",".join(f"{v:.7f}" for v in row) + "\n" for ti, row in zip(t, lengths, strict=True))
-    return head + "\n" + rows
-
-
 def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 5, 6)) -> list[Compiled]:
     """The excitation programs, one per leg.
 
@@ -119,7 +114,8 @@ def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 
         name = f"identify-leg{n}"
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp) / f"{name}.csv"
-            csv = _lengths_csv(t, lengths)
+            csv = format_columns(["time (s)"] + [f"leg{i + 1} (m)" for i in range(6)], [t, *lengths.T],
+                                 ["%.3f"] + ["%.7f"] * 6)
             src.write_text(csv)
             leg_opts = replace(opts, name=name, log=LogRequest(FIELDS, period, "record"), log_legs=(n,),
                                tolerance_counts=1.0, segment_ms=None, data_strategy="inline")
@@ -128,7 +124,6 @@ def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 
             except FitError as exc:
                 raise FitError(f"the excitation of leg {n} does not fit the card: {exc}") from None
         manifest = compiled.manifest
-        manifest["kind"] = "motion"
         manifest["identify"] = {
             "schema": "ytgen-identify/1", "leg": n, "axis": platform.card_axes[n - 1],
             "neutral_lengths_m": [round(float(v), 7) for v in neutral], "excitation": dict(EXCITATION),

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from yterm_gen.card import CardProfile
+from yterm_gen.dmc.parse import split_top
 
 #: Characters a host adds at most to a feed line for the heartbeat (``;YHB=nnn``).
 HEARTBEAT_CHARS = 8
@@ -68,11 +69,6 @@ def feed_line(k: int, exponent: int, previous_exponent: int | None, args: str, c
     if sync is not None:
         parts.append(("SB " if sync[1] else "CB ") + str(sync[0]))
     return ";".join(parts)
-
-
-def statements(line: str) -> int:
-    """Acknowledgements the card sends for a feed line (one per statement)."""
-    return line.count(";") + 1
 
 
 @dataclass(frozen=True)
@@ -133,7 +129,7 @@ def plan_feed(exponents: NDArray[np.int64], args: list[str], toggles: dict[int, 
     chars = np.array([len(x) + 1 + HEARTBEAT_CHARS for x in lines], dtype=float)
     win_s = window_samples(exponents, profile) * sp
     # The previous record's acknowledgement (one ':' per statement) travels back first.
-    acks = np.array([statements(x) for x in lines], dtype=float)
+    acks = np.array([len(split_top(x, ";")) for x in lines], dtype=float)
     need = (chars + np.concatenate([[0.0], acks[:-1]]) + reply_line_chars) / profile.chars_per_second
     use = np.zeros_like(need)
     use[1:] = need[1:] / win_s[1:]

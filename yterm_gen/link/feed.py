@@ -102,34 +102,33 @@ def records_from_manifest(manifest: dict[str, Any], folder: Path) -> Iterator[Re
         raise InputError(f"{path}: the streamed program's contour file is missing") from None
     if hashlib.sha256(raw).hexdigest() != data["sha256"]:
         raise InputError(f"{path}: does not match its manifest (sha256 differs); recompile")
-    return _records(raw.decode("ascii").splitlines(), manifest)
+    return _records(raw.decode("ascii"), manifest)
 
 
-def _records(lines: list[str], manifest: dict[str, Any]) -> Iterator[Record]:
-    from yterm_gen.compiler.stream import feed_line
+def _records(text: str, manifest: dict[str, Any]) -> Iterator[Record]:
+    """The records of a contour file, as the compiler planned them (:func:`feed_lines`)."""
+    import numpy as np
 
+    from yterm_gen.compiler.stream import feed_lines
+    from yterm_gen.link.upload import parse_contour_data
+
+    _, cols = parse_contour_data(text)
+    exponents, states, increments = np.asarray(cols[0]), cols[1], cols[2:]
     legs = manifest["platform"]["card_axes"]
     # The card's axis order is alphabetical; CD takes each leg's increment at its axis.
-    last = max("ABCDEFGH".index(a) for a in legs)
     position = {a: "ABCDEFGH".index(a) for a in legs}
-    sp = float(manifest["card_profile"]["sample_period_s"])
-    ticks = float(manifest["card_profile"]["time_ticks_per_sample"])
-    bit = int(manifest["sync"]["bit_sync"])
-    samples = 0
-    prev_exp: int | None = None
-    prev_state = 0
-    pending_sync: tuple[int, int] | None = None
-    for k, text in enumerate(lines[1:]):
-        values = [int(v) for v in text.split(",")]
-        exp, state, incs = values[0], values[1], values[2:]
-        args = [""] * (last + 1)
+    args = []
+    for k in range(exponents.size):
+        fields = [""] * (max(position.values()) + 1)
         for leg, axis in enumerate(legs):
-            args[position[axis]] = str(incs[leg])
-        samples += 1 << exp
-        yield Record(feed_line(k, exp, prev_exp, ",".join(args), round(samples * ticks), pending_sync), (1 << exp) * sp)
-        # A toggle planned at this segment rides on the next record (taken when this one starts).
-        pending_sync = (bit, state) if state != prev_state else None
-        prev_exp, prev_state = exp, state
+            fields[position[axis]] = str(increments[leg][k])
+        args.append(",".join(fields))
+    # A sync toggle planned at a segment: where the state changes (it starts low).
+    toggles = {k: st for k, st in enumerate(states) if st != (states[k - 1] if k else 0)}
+    lines = feed_lines(exponents, args, toggles, int(manifest["sync"]["bit_sync"]),
+                       float(manifest["card_profile"]["time_ticks_per_sample"]))
+    sp = float(manifest["card_profile"]["sample_period_s"])
+    return iter([Record(line, (1 << int(e)) * sp) for line, e in zip(lines, exponents, strict=True)])
 
 
 class Feeder:
@@ -192,6 +191,8 @@ class Feeder:
             if self.clock() - beat >= self.heartbeat_s:
                 line += ";" + self.heartbeat
                 beat = self.clock()
+            # The first record has no deadline yet: it starts the contour when taken.
+            give_up = (min(anchors) + starts if k else self.clock()) + 2.0
             while True:
                 arrival = self.clock() + (len(line) + 1) * self.char_time_s
                 try:
@@ -203,7 +204,7 @@ class Feeder:
                     if self.faulted():
                         return res
                     self.wait(self.retry_s)
-                    if k and self.clock() > min(anchors) + starts + 2.0:
+                    if self.clock() > give_up:
                         raise FeedError(f"the card has not taken record {k} for 2 s past its deadline") from None
             ack = self.clock()
             # Record k can be taken no earlier than record k-1 started playing.

@@ -204,7 +204,12 @@ def _after_failure(client: CardClient, threads: int, lines: list[str]) -> None:
 
 def read_contour_data(path: Path) -> tuple[list[str], list[list[int]]]:
     """The arrays data file of a compiled program: names, then one column per array."""
-    rows = [ln.split(",") for ln in path.read_text().splitlines() if ln.strip()]
+    return parse_contour_data(path.read_text())
+
+
+def parse_contour_data(text: str) -> tuple[list[str], list[list[int]]]:
+    """A contour data file's text (the arrays and streamed strategies): names, then columns."""
+    rows = [ln.split(",") for ln in text.splitlines() if ln.strip()]
     names = rows[0]
     cols = [[int(r[j]) for r in rows[1:]] for j in range(len(names))]
     return names, cols
