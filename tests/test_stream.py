@@ -29,6 +29,13 @@ from yterm_gen.resources import data_path
 TM1 = data_path("motions", "tm1.csv")
 
 
+def _process(*args: str) -> tuple[int, str]:
+    """``ytgen ARGS`` as a separate process, as a user runs it: exit code, stdout and stderr."""
+    proc = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=300,
+                          check=False)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
 def _cli(*args: str) -> tuple[int, str]:
     result = CliRunner().invoke(main, list(args))
     assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
@@ -86,12 +93,12 @@ def _write(compiled: Any, folder: Path) -> Path:
 
 
 def test_compile_stream_and_check_as_a_user_runs_them(tmp_path: Path) -> None:
-    code, text = _cli("compile", "tm1", "--data", "stream", "--log", "err@100ms", "-o", str(tmp_path))
+    code, text = _process("compile", "tm1", "--data", "stream", "--log", "err@100ms", "-o", str(tmp_path))
     assert code == 0, text
     assert "streamed by the host" in text and (tmp_path / "tm1.contour.csv").exists()
     budget = (tmp_path / "tm1.budget.txt").read_text()
     assert "serial feed to the card" in budget and "contour streamed by the host" in budget
-    code, text = _cli("check", str(tmp_path / "tm1.dmc"))
+    code, text = _process("check", str(tmp_path / "tm1.dmc"))
     assert code == 0 and "0 errors" in text and "streamed records, 0 problems" in text, text
     # A record beyond the CD range is found in the contour file.
     csv = tmp_path / "tm1.contour.csv"
@@ -112,12 +119,23 @@ def test_compile_stream_and_check_as_a_user_runs_them(tmp_path: Path) -> None:
 
 def test_auto_streams_what_does_not_fit_inline_and_inline_refuses_at_once(tmp_path: Path) -> None:
     motion = tmp_path / "drive.csv"
-    assert _cli("motion", "generate", "long-drive", "--duration", "1800", "-o", str(motion))[0] == 0
+    assert _process("motion", "generate", "long-drive", "--duration", "1800", "-o", str(motion))[0] == 0
+    code, text = _process("motion", "generate", "tm1", "--duration", "60", "-o", str(tmp_path / "tm1.csv"))
+    assert code == 2 and "--duration applies to long-drive only" in text and "Traceback" not in text
+    assert not (tmp_path / "tm1.csv").exists()
     t0 = time.perf_counter()
-    code, text = _cli("compile", str(motion), "--data", "inline", "-o", str(tmp_path / "x"))
+    code, text = _process("compile", str(motion), "--data", "inline", "-o", str(tmp_path / "x"))
     assert code == 4 and "cannot fit the program memory inline" in text and "--data stream" in text
+    assert "Traceback" not in text
     assert time.perf_counter() - t0 < 60  # a sanity bound, not a benchmark (benchmarks/compile.py times it)
     assert not (tmp_path / "x").exists()
+    # Three minutes do not fit inline (the program would need more lines than the card has):
+    # auto streams them.
+    short = tmp_path / "drive3.csv"
+    assert _process("motion", "generate", "long-drive", "--duration", "180", "-o", str(short))[0] == 0
+    code, text = _process("compile", str(short), "-o", str(tmp_path / "y"))
+    assert code == 0 and "streamed by the host" in text, text
+    assert json.loads((tmp_path / "y" / "drive3.manifest.json").read_text())["contour"]["data"]["strategy"] == "stream"
 
 
 def test_streamed_run_on_the_emulator_with_margins_and_analysis(streamed: Any, tmp_path: Path) -> None:
