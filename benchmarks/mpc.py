@@ -4,12 +4,15 @@ Prints ``BENCH <name> <value> <unit>`` lines:
 
 * ``mpc_<prediction>_h<horizon>s_realtime``: seconds of motion per second of compute on the
   combined thesis sequence (32 s at 100 Hz), with the bundled parameters and with a 2 s
-  horizon (0.1 s steps). Target: at least 1 (real time) with a horizon of at least 2 s.
+  horizon (0.1 s steps). Targets: at least 10 with the bundled horizon, at least 3 with 2 s.
 * ``mpc_<...>_solve_mean`` / ``_solve_max``: time per QP [ms].
+* ``mpc_oracle_h2s_fresh_realtime``: the same with DAQP set up afresh for every QP (the
+  solver before the kept workspace, ``daqp-fresh``), measured in the same run.
 * ``qp_<solver>_solve_mean``, ``qp_<solver>_objective_gap``: the same 60 QPs of the combined
-  sequence (recorded from a run) solved by DAQP (dual active set, dense), OSQP (operator
-  splitting) and Clarabel (interior point), with the largest relative objective difference
-  from DAQP. OSQP and Clarabel are optional (``pip install '.[bench]'``).
+  sequence (recorded from a run) solved in order by the kept DAQP workspace (``daqp``), DAQP
+  set up afresh (``daqp-fresh``), OSQP (operator splitting) and Clarabel (interior point), with
+  the largest relative objective difference from the fresh DAQP solve. OSQP and Clarabel are
+  optional (``pip install '.[bench]'``).
 """
 
 from __future__ import annotations
@@ -52,21 +55,30 @@ def main() -> None:
             print(f"BENCH {name}_solve_mean {1e3 * stats.solve_time_mean_s:.2f} ms")
             print(f"BENCH {name}_solve_max {1e3 * stats.solve_time_max_s:.2f} ms")
             print(f"BENCH {name}_iterations_mean {stats.iterations_mean:.1f} iterations")
+    _, stats = mpc.model_predictive_cueing(motion, cases["h2s"], setup, model, plat.geometry, plat.actuator,
+                                           plat.moving_body("max"), solver="daqp-fresh")
+    print(f"BENCH mpc_oracle_h2s_fresh_realtime {motion.duration_s / stats.total_time_s:.2f} x")
 
     recorded: list[tuple[mpc.CondensedQP, np.ndarray | None]] = []
 
+    kept = mpc.DaqpModel()
+    H_shared: list[np.ndarray] = []
+
     def record(qp: mpc.CondensedQP, warm: np.ndarray | None) -> mpc.SolveResult:
         if len(recorded) < 60:
-            recorded.append((mpc.CondensedQP(**{k: np.array(v, copy=True) for k, v in vars(qp).items()}),
-                             None if warm is None else warm.copy()))
-        return mpc.solve_daqp(qp, warm)
+            copy = {k: np.array(v, copy=True) for k, v in vars(qp).items()}
+            H_shared[:] = H_shared or [copy["H"]]
+            copy["H"] = H_shared[0]  # one Hessian object, as in a run (the kept workspace factors it once)
+            recorded.append((mpc.CondensedQP(**copy), None if warm is None else warm.copy()))
+        return kept(qp, warm)
 
-    mpc.SOLVERS["record"] = record
+    mpc.SOLVERS["record"] = lambda: record
     mpc.model_predictive_cueing(motion, params, setup, model, plat.geometry, plat.actuator, plat.moving_body("max"),
                                 solver="record")
     reference = [mpc.solve_daqp(qp, warm) for qp, warm in recorded]
-    for name, solve in (("daqp", mpc.solve_daqp), ("osqp", mpc.solve_osqp), ("clarabel", mpc.solve_clarabel)):
+    for name in ("daqp", "daqp-fresh", "osqp", "clarabel"):
         try:
+            solve = mpc.SOLVERS[name]()
             times, gaps = [], []
             for (qp, warm), ref in zip(recorded, reference, strict=True):
                 t0 = time.perf_counter()
@@ -80,9 +92,9 @@ def main() -> None:
         except ImportError:
             print(f"# {name} not installed; pip install '.[bench]' to compare it")
             continue
-        print(f"BENCH qp_{name}_solve_mean {1e3 * np.mean(times):.2f} ms")
-        print(f"BENCH qp_{name}_solve_max {1e3 * np.max(times):.2f} ms")
-        print(f"BENCH qp_{name}_objective_gap {max(gaps):.2e} relative")
+        print(f"BENCH qp_{name.replace('-', '_')}_solve_mean {1e3 * np.mean(times):.2f} ms")
+        print(f"BENCH qp_{name.replace('-', '_')}_solve_max {1e3 * np.max(times):.2f} ms")
+        print(f"BENCH qp_{name.replace('-', '_')}_objective_gap {max(gaps):.2e} relative")
 
 
 if __name__ == "__main__":

@@ -29,8 +29,9 @@ previous plan's tail), which is also what is applied if a solve fails.
 Two predictions of the vehicle: ``oracle`` (the future motion, known offline) and ``causal``
 (the current specific force and rate held over the horizon, as a real-time version must).
 
-The solver is OSQP (operator splitting, sparse, warm-started from the shifted previous plan);
-the choice is measured in benchmarks/mpc.py. The reported sensor-states are computed afterwards
+The solver is DAQP (dual active set, dense), one workspace per run updated step by step and
+started from the previous step's active set (:class:`DaqpModel`); the choice against OSQP and
+Clarabel is measured in benchmarks/mpc.py. The reported sensor-states are computed afterwards
 from the commanded motion by the full nonlinear head model, as for every other algorithm.
 """
 
@@ -322,8 +323,18 @@ RELINEARISE_MAX = 2
 BIG = 1e20
 
 
+def _bounds(qp: CondensedQP) -> tuple[FloatArray, FloatArray, NDArray[np.int32]]:
+    """DAQP's bound vectors (simple bounds first, infinite as ``BIG``) and its row senses."""
+    up = np.minimum(np.concatenate([qp.z_hi, qp.hi]), BIG)
+    lo = np.maximum(np.concatenate([qp.z_lo, qp.lo]), -BIG)
+    sense = np.zeros(up.size, dtype=np.int32)
+    sense[qp.z_hi.size:][qp.equality] = 5
+    return up, lo, sense
+
+
 def solve_daqp(qp: CondensedQP, warm: FloatArray | None) -> SolveResult:
-    """Solve with DAQP (dual active set on the dense problem), warm-started from a primal guess.
+    """Solve with DAQP (dual active set on the dense problem) set up afresh, warm-started from a
+    primal guess; :class:`DaqpModel` is the faster way for a run of related problems.
 
     Parameters
     ----------
@@ -339,17 +350,90 @@ def solve_daqp(qp: CondensedQP, warm: FloatArray | None) -> SolveResult:
     """
     import daqp
 
-    A = np.ascontiguousarray(qp.A)
-    up = np.concatenate([qp.z_hi, qp.hi])
-    lo = np.concatenate([qp.z_lo, qp.lo])
-    sense = np.zeros(up.size, dtype=np.int32)
-    sense[qp.z_hi.size:][qp.equality] = 5
+    up, lo, sense = _bounds(qp)
     kw = {} if warm is None else {"primal_start": warm}
-    x, _, flag, info = daqp.solve(qp.H, qp.f, A, np.minimum(up, BIG), np.maximum(lo, -BIG), sense,
-                                  iter_limit=2000, **kw)
+    x, _, flag, info = daqp.solve(qp.H, qp.f, np.ascontiguousarray(qp.A), up, lo, sense, iter_limit=2000, **kw)
     ok = flag >= 1
     return SolveResult(np.asarray(x, dtype=np.float64) if ok else None, int(info["iterations"]),
                        "solved" if ok else f"exit flag {flag}")
+
+
+class DaqpModel:
+    """One DAQP workspace for a run of problems that share their Hessian (a receding horizon).
+
+    The Hessian is factored once here, ``H = R'R``, and each problem is handed to DAQP in the
+    variables ``w = R z`` (cost ``1/2 w'w + (R^-T f)'w``, rows ``A R^-1``), so DAQP sees an
+    identity Hessian. Measured reason (benchmarks/mpc.py, 360 variables, 1249 rows): DAQP forms
+    ``A R^-1`` with plain loops when the Hessian is dense, 43 of the 56 ms of a fresh solve;
+    numpy's matrix product does it in under 2 ms, and with a diagonal Hessian DAQP only scales
+    the rows. The workspace is kept and updated, and each solve starts from the previous
+    solve's active set (``warm`` is not used).
+
+    The Hessian's trailing block that is diagonal (and uncoupled) is scaled, not factored; any
+    simple bound must lie in it. A Hessian that is not positive definite, or a bound on a
+    coupled variable, falls back to :func:`solve_daqp` for every problem.
+    """
+
+    def __init__(self) -> None:
+        self._H: FloatArray | None = None
+        self._model: Any = None
+        self._equality: NDArray[np.bool_] | None = None
+        self._fallback = False
+
+    def _factor(self, qp: CondensedQP) -> None:
+        H = qp.H
+        n = H.shape[0]
+        off = H - np.diag(np.diag(H))
+        coupled = np.flatnonzero(np.any(off != 0.0, axis=0))
+        k = int(coupled.max()) + 1 if coupled.size else 0
+        self._H, self._k = H, k
+        self._fallback = bool(np.any(np.isfinite(qp.z_lo[:k])) or np.any(np.isfinite(qp.z_hi[:k])))
+        try:
+            R = np.linalg.cholesky(H[:k, :k]).T if k else np.zeros((0, 0))
+        except np.linalg.LinAlgError:
+            self._fallback = True
+            return
+        d = np.diag(H)[k:]
+        if np.any(d <= 0.0):
+            self._fallback = True
+            return
+        self._Rinv = np.linalg.inv(R) if k else R  # upper triangular
+        self._d = np.sqrt(d)
+        self._M = np.empty((qp.A.shape[0], n))
+        self._model = None
+
+    def __call__(self, qp: CondensedQP, warm: FloatArray | None) -> SolveResult:
+        import daqp
+
+        if qp.H is not self._H:
+            self._factor(qp)
+        if self._fallback:
+            return solve_daqp(qp, warm)
+        k, Rinv, d, M = self._k, self._Rinv, self._d, self._M
+        np.matmul(qp.A[:, :k], Rinv, out=M[:, :k])
+        np.divide(qp.A[:, k:], d, out=M[:, k:])
+        v = np.concatenate([Rinv.T @ qp.f[:k], qp.f[k:] / d])
+        up, lo, sense = _bounds(qp)
+        n = qp.f.size
+        up[k:n] = np.minimum(qp.z_hi[k:] * d, BIG)
+        lo[k:n] = np.maximum(qp.z_lo[k:] * d, -BIG)
+        if self._model is None or not np.array_equal(qp.equality, self._equality):
+            self._model = daqp.Model()
+            self._model.settings = {"iter_limit": 2000}
+            self._equality = qp.equality.copy()
+            flag = self._model.setup(np.eye(n), v, M, up, lo, sense)[0]
+        else:  # the senses left out, DAQP starts from the previous active set
+            flag = self._model.update(f=v, A=M, bupper=up, blower=lo)
+        if flag < 0:
+            self._model = None
+            return SolveResult(None, 0, f"set-up exit flag {flag}")
+        w, _, flag, info = self._model.solve()
+        if flag < 1:
+            self._model = None  # start the next problem from a fresh workspace
+            return SolveResult(None, int(info["iterations"]), f"exit flag {flag}")
+        w = np.asarray(w, dtype=np.float64)
+        z = np.concatenate([Rinv @ w[:k], w[k:] / d])
+        return SolveResult(z, int(info["iterations"]), "solved")
 
 
 def solve_osqp(qp: CondensedQP, warm: FloatArray | None) -> SolveResult:
@@ -419,7 +503,16 @@ def solve_clarabel(qp: CondensedQP, warm: FloatArray | None) -> SolveResult:
     return SolveResult(np.asarray(sol.x) if ok else None, int(sol.iterations), str(sol.status))
 
 
-SOLVERS = {"daqp": solve_daqp, "osqp": solve_osqp, "clarabel": solve_clarabel}
+#: A QP backend: called with a problem and a primal guess.
+Solve = Callable[[CondensedQP, "FloatArray | None"], SolveResult]
+
+#: QP backends by name, each a factory called once per run for that run's backend.
+SOLVERS: dict[str, Callable[[], Solve]] = {
+    "daqp": DaqpModel,
+    "daqp-fresh": lambda: solve_daqp,
+    "osqp": lambda: solve_osqp,
+    "clarabel": lambda: solve_clarabel,
+}
 
 
 def _force_linearisation(q: FloatArray, rates: FloatArray, acc: FloatArray, setup: SimulatorSetup,
@@ -823,7 +916,7 @@ def model_predictive_cueing(motion: VehicleMotion, params: MPCParams, setup: Sim
     """
     if prediction not in PREDICTIONS:
         raise ValueError(f"prediction must be one of {PREDICTIONS}, got {prediction!r}")
-    solve = SOLVERS[solver]
+    solve = SOLVERS[solver]()
     t_start = time.perf_counter()
     h = _horizon(motion, params, setup, model)
     q = _assemble(h, params, setup, geom, actuator, body, force_limit_n)

@@ -161,20 +161,81 @@ def test_a_failed_step_keeps_to_the_previous_plan_and_a_failed_start_is_refused(
     from cueing import mpc
 
     calls = {"n": 0}
+    daqp_model = mpc.DaqpModel()
 
     def flaky(qp: mpc.CondensedQP, warm: np.ndarray | None) -> mpc.SolveResult:
         calls["n"] += 1
         if calls["n"] % 4 == 0:
             return mpc.SolveResult(None, 0, "forced failure")
-        return mpc.solve_daqp(qp, warm)
+        return daqp_model(qp, warm)
 
-    monkeypatch.setitem(mpc.SOLVERS, "flaky", flaky)
+    monkeypatch.setitem(mpc.SOLVERS, "flaky", lambda: flaky)
     motion = _delayed_step(duration_s=6.0)
     run, stats = _run(motion, params, setup, platform, solver="flaky")
     assert stats.failed > 0
     report = check_trajectory(run.time_s, run_poses(run, setup), platform.geometry, platform.actuator,
                               platform.joints, platform.moving_body("max"))
     assert report.ok
-    monkeypatch.setitem(mpc.SOLVERS, "never", lambda qp, warm: mpc.SolveResult(None, 0, "infeasible"))
+    monkeypatch.setitem(mpc.SOLVERS, "never", lambda: lambda qp, warm: mpc.SolveResult(None, 0, "infeasible"))
     with pytest.raises(mpc.MPCError, match=r"first predictive-cueing step at t = 0.00 s.*infeasible"):
         _run(motion, params, setup, platform, solver="never")
+
+
+def _qp_sequence(rng: np.random.Generator, n_dense: int = 8, n_diag: int = 6, rows: int = 30,
+                 count: int = 12, diag: float = 0.5) -> list:
+    """Related QPs with one shared Hessian (a dense block, then a diagonal block), as a receding
+    horizon makes: rows and bounds drift from problem to problem; the diagonal variables >= 0."""
+    from cueing import mpc
+
+    n = n_dense + n_diag
+    L = rng.normal(size=(n_dense, n_dense))
+    H = np.zeros((n, n))
+    H[:n_dense, :n_dense] = L @ L.T + n_dense * np.eye(n_dense)
+    H[n_dense:, n_dense:] = np.diag(np.full(n_diag, diag))
+    A0 = rng.normal(size=(rows, n))
+    equality = np.zeros(rows, dtype=bool)
+    equality[-2:] = True
+    out = []
+    for _ in range(count):
+        A = A0 + 0.05 * rng.normal(size=A0.shape)
+        hi = rng.uniform(0.2, 1.0, rows)
+        lo = np.where(rng.random(rows) < 0.3, -np.inf, -rng.uniform(0.2, 1.0, rows))
+        lo[equality] = hi[equality] = 0.1
+        f = 3.0 * rng.normal(size=n)
+        z_lo = np.concatenate([np.full(n_dense, -np.inf), np.zeros(n_diag)])
+        out.append(mpc.CondensedQP(H, f, A, lo, hi, z_lo, np.full(n, np.inf), equality))
+    return out
+
+
+def test_the_kept_daqp_workspace_solves_as_a_fresh_set_up_does() -> None:
+    from cueing import mpc
+
+    problems = _qp_sequence(np.random.default_rng(7))
+    kept = mpc.DaqpModel()
+    for qp in problems:
+        a, b = kept(qp, None), mpc.solve_daqp(qp, None)
+        assert a.status == b.status == "solved"
+        assert a.z is not None and b.z is not None
+        np.testing.assert_allclose(a.z, b.z, atol=1e-8)
+        # The solution keeps the problem's own constraints (the change of variables undone).
+        assert np.all(qp.A @ a.z <= qp.hi + 1e-6) and np.all(qp.A @ a.z >= qp.lo - 1e-6)
+        assert np.all(a.z >= qp.z_lo - 1e-9)
+    assert not kept._fallback
+
+
+def test_the_kept_daqp_workspace_falls_back_where_its_change_of_variables_does_not_hold() -> None:
+    from cueing import mpc
+
+    rng = np.random.default_rng(8)
+    singular = _qp_sequence(rng, diag=0.0, count=3)     # a diagonal entry of zero: not positive definite
+    bounded = _qp_sequence(rng, count=3)
+    for qp in bounded:
+        qp.z_lo[0] = -0.5                                 # a bound on a coupled variable
+    for problems in (singular, bounded):
+        kept = mpc.DaqpModel()
+        for qp in problems:
+            a, b = kept(qp, None), mpc.solve_daqp(qp, None)
+            assert kept._fallback
+            assert a.status == b.status
+            if b.z is not None:
+                np.testing.assert_allclose(a.z, b.z, atol=1e-12)
