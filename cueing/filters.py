@@ -10,6 +10,7 @@ takes most of a compile's time); the tests check it against scipy.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,7 +114,9 @@ def first_order_highpass(w_rad_s: float) -> ZPK:
 
 
 def _quadratic_poles(wn: float, zeta: float) -> ComplexArray:
-    return np.roots([1.0, 2.0 * zeta * wn, wn * wn]).astype(np.complex128)
+    """Roots of ``s^2 + 2 zeta wn s + wn^2`` (the larger-magnitude real root first, as np.roots)."""
+    disc = complex(zeta * zeta - 1.0) ** 0.5 * wn
+    return np.array([-zeta * wn - disc, -zeta * wn + disc], dtype=np.complex128)
 
 
 def second_order_lowpass(wn_rad_s: float, zeta: float) -> ZPK:
@@ -204,12 +207,22 @@ def discretize(tf: ZPK, dt_s: float, *, prewarp_rad_s: float | None = None) -> F
     sos : (k, 6) ndarray
         Second-order sections ``[b0, b1, b2, 1, a1, a2]`` (scipy's ``sosfilt`` layout).
     """
+    sos = _discretize(tf.zeros.tobytes(), tf.poles.tobytes(), tf.gain, float(dt_s), prewarp_rad_s or None)
+    return sos.copy()
+
+
+@lru_cache(maxsize=1024)
+def _discretize(zeros: bytes, poles: bytes, gain: float, dt_s: float, prewarp_rad_s: float | None) -> FloatArray:
+    """:func:`discretize` on hashable arguments, remembered: a run sets up the same filters
+    again and again (the vestibular models for every algorithm and evaluation)."""
     fs = 1.0 / dt_s
     if prewarp_rad_s:
         # Scale s so that the bilinear map is exact at the prewarp frequency.
         wd = prewarp_rad_s
         fs = wd / (2.0 * np.tan(wd * dt_s / 2.0))
-    zd, pd, kd = _bilinear_zpk(tf.zeros, tf.poles, tf.gain, fs)
+    z = np.frombuffer(zeros, dtype=np.complex128)
+    p = np.frombuffer(poles, dtype=np.complex128)
+    zd, pd, kd = _bilinear_zpk(z, p, gain, fs)
     return _zpk2sos(zd, pd, kd)
 
 
@@ -240,37 +253,56 @@ def sos_freqresp(sos: FloatArray, w_rad_s: FloatArray, dt_s: float) -> ComplexAr
 _BLOCK = 128
 
 
-def _section_filter(sec: FloatArray, x: FloatArray) -> FloatArray:
-    """One section over a 1-D signal, exactly, in blocks: zero-state part by matrix product,
-    state carried from block to block."""
-    b0, b1, b2, _, a1, a2 = (float(v) for v in sec)
-    A = np.array([[-a1, 1.0], [-a2, 0.0]])
-    B = np.array([b1 - a1 * b0, b2 - a2 * b0])
+@lru_cache(maxsize=512)
+def _section_terms(b0: float, b1: float, b2: float, a1: float, a2: float) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                                                      tuple[float, float, float, float]]:
+    """What filtering a block of ``_BLOCK`` samples through one section takes, computed once per
+    section: the zero-state response (a lower-triangular Toeplitz matrix of the impulse
+    response), the free response of the state ``C A^i``, the block's input-to-end-state map
+    ``A^(L-1-j) B`` and ``A^L``; state ``(y - b0 x, ...)`` of the transposed direct form II."""
     L = _BLOCK
-    n = x.size
-    nb = -(-n // L)
-    u = np.zeros(nb * L)
-    u[:n] = x
-    U = u.reshape(nb, L)
+    B = (b1 - a1 * b0, b2 - a2 * b0)
+    # Powers of A = [[-a1, 1], [-a2, 0]] in plain floats: P_j = A^j, rows (p, q), (r, s).
     powers = np.empty((L + 1, 2, 2))
-    powers[0] = np.eye(2)
-    for j in range(1, L + 1):
-        powers[j] = A @ powers[j - 1]
+    p, q, r, t = 1.0, 0.0, 0.0, 1.0
+    for j in range(L + 1):
+        powers[j] = ((p, q), (r, t))
+        p, q, r, t = -a1 * p + r, -a1 * q + t, -a2 * p, -a2 * q
     h = np.empty(L)
     h[0] = b0
     h[1:] = powers[: L - 1, 0, :] @ B  # C A^(j-1) B with C = [1, 0]
     idx = np.arange(L)
     T = np.where(idx[:, None] >= idx[None, :], h[np.clip(idx[:, None] - idx[None, :], 0, L - 1)], 0.0)
-    Y = U @ T.T
-    Phi = powers[:L, 0, :]  # C A^i
-    G = np.einsum("jab,b->aj", powers[L - 1 :: -1][:L], B)  # A^(L-1-j) B, shape (2, L)
+    Phi = powers[:L, 0, :].copy()  # C A^i, (L, 2)
+    G = np.einsum("jab,b->ja", powers[L - 1 :: -1][:L], np.asarray(B))  # A^(L-1-j) B, (L, 2)
     AL = powers[L]
-    S = U @ G.T  # input part of each block's end state, (nb, 2)
-    state = np.zeros(2)
-    for k in range(nb):
-        Y[k] += Phi @ state
-        state = AL @ state + S[k]
-    return Y.reshape(-1)[:n]
+    return T.T.copy(), Phi.T.copy(), G, (float(AL[0, 0]), float(AL[0, 1]), float(AL[1, 0]), float(AL[1, 1]))
+
+
+def _section_filter(sec: FloatArray, X: FloatArray) -> FloatArray:
+    """One section over the columns of ``X`` (time along axis 0), exactly, in blocks: the
+    zero-state part by one matrix product for every block of every column, the state carried
+    from block to block in plain floats (measured: the loop of small numpy products it replaced
+    took most of a washout's time)."""
+    b0, b1, b2, _, a1, a2 = (float(v) for v in sec)
+    Tt, Phit, G, (p, q, r, t) = _section_terms(b0, b1, b2, a1, a2)
+    L = _BLOCK
+    n, m = X.shape
+    nb = -(-n // L)
+    U = np.zeros((m, nb * L))
+    U[:, :n] = X.T
+    U = U.reshape(m, nb, L)
+    Y = U @ Tt                       # (m, nb, L) zero-state responses
+    S = (U @ G).tolist()             # (m, nb, 2) each block's input part of its end state
+    start = np.empty((m, nb, 2))     # the state each block starts from
+    for c in range(m):
+        s0 = s1 = 0.0
+        rows = start[c]
+        for k, (u0, u1) in enumerate(S[c]):
+            rows[k] = (s0, s1)
+            s0, s1 = p * s0 + q * s1 + u0, r * s0 + t * s1 + u1
+    Y += start @ Phit
+    return Y.reshape(m, nb * L)[:, :n].T
 
 
 def sosfilt_causal(sos: FloatArray, x: FloatArray) -> FloatArray:
@@ -281,21 +313,18 @@ def sosfilt_causal(sos: FloatArray, x: FloatArray) -> FloatArray:
     sos : (k, 6) ndarray
         Sections.
     x : (n,) or (n, m) ndarray
-        Input, time along axis 0.
+        Input, time along axis 0; every column through the same sections.
 
     Returns
     -------
     y : ndarray
         Output, same shape as ``x``.
     """
-    y = np.array(x, dtype=np.float64, copy=True)
-    cols = y.reshape(y.shape[0], -1)
-    for c in range(cols.shape[1]):
-        col = cols[:, c]
-        for sec in sos:
-            col = _section_filter(sec, col)
-        cols[:, c] = col
-    return cols.reshape(y.shape)
+    x = np.asarray(x, dtype=np.float64)
+    cols = x.reshape(x.shape[0], -1)
+    for sec in sos:
+        cols = _section_filter(sec, cols)
+    return np.ascontiguousarray(cols).reshape(x.shape)
 
 
 class SosState:
@@ -337,6 +366,53 @@ class SosState:
         """Zero the state."""
         for z in self._z:
             z[0] = z[1] = 0.0
+
+
+class FilterBank:
+    """Several discrete filters stepped together, one sample each per call (for closed loops).
+
+    One call advances every filter, each with its own input: a loop with many small filters
+    pays one call per sample instead of one per filter (measured: the Sensor-State Controller's
+    14 filter calls a sample were most of its time).
+
+    Parameters
+    ----------
+    sos_list : sequence of (k, 6) ndarray
+        Sections of each filter, from :func:`discretize`.
+    """
+
+    __slots__ = ("_filters", "_z")
+
+    def __init__(self, sos_list: list[FloatArray]) -> None:
+        self._filters = tuple(tuple((float(r[0]), float(r[1]), float(r[2]), float(r[4]), float(r[5])) for r in sos)
+                              for sos in sos_list)
+        self._z = [0.0] * (2 * sum(len(f) for f in self._filters))
+
+    def step(self, inputs: list[float]) -> list[float]:
+        """Advance every filter one sample (transposed direct form II, plain floats).
+
+        Parameters
+        ----------
+        inputs : list of float
+            One input sample per filter, in the order given.
+
+        Returns
+        -------
+        outputs : list of float
+            One output sample per filter.
+        """
+        z = self._z
+        out = []
+        i = 0
+        for x, sections in zip(inputs, self._filters, strict=True):
+            for b0, b1, b2, a1, a2 in sections:
+                y = b0 * x + z[i]
+                z[i] = b1 * x - a1 * y + z[i + 1]
+                z[i + 1] = b2 * x - a2 * y
+                x = y
+                i += 2
+            out.append(x)
+        return out
 
 
 def butterworth_lowpass(order: int, cutoff_rad_s: float) -> ZPK:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from cueing.filters import ZPK, SosState, discretize, sosfilt_causal
+from cueing.filters import ZPK, FilterBank, discretize, sosfilt_causal
 
 FloatArray = NDArray[np.float64]
 
@@ -224,10 +224,9 @@ class SensorStepper:
     """
 
     def __init__(self, model: VestibularModel, dt_s: float) -> None:
-        self._oto = [SosState(discretize(h, dt_s)) for h in model.otolith]
-        self._scc = [SosState(discretize(h, dt_s)) for h in model.canal]
+        self._bank = FilterBank([discretize(h, dt_s) for h in (*model.otolith, *model.canal)])
 
-    def step(self, fx: float, fy: float, fz: float, wx: float, wy: float, wz: float) -> tuple[float, ...]:
+    def step(self, fx: float, fy: float, fz: float, wx: float, wy: float, wz: float) -> list[float]:
         """Advance one sample.
 
         Parameters
@@ -239,10 +238,7 @@ class SensorStepper:
 
         Returns
         -------
-        s : tuple of 6 float
+        s : list of 6 float
             Otolith x, y, z and canal x, y, z responses.
         """
-        o = self._oto
-        c = self._scc
-        return (o[0].step(fx), o[1].step(fy), o[2].step(fz - GRAVITY_M_S2),
-                c[0].step(wx), c[1].step(wy), c[2].step(wz))
+        return self._bank.step([fx, fy, fz - GRAVITY_M_S2, wx, wy, wz])

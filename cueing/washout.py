@@ -111,25 +111,127 @@ def rate_limited_tilt(target_rad: FloatArray, dt_s: float, rate_max: float, acce
     angle : (n,) ndarray
         Limited angle [rad].
     """
-    out = np.empty(target_rad.size)
+    goal = np.clip(np.asarray(target_rad, dtype=np.float64), -angle_max, angle_max)
+    n = goal.size
+    out = [0.0] * n  # a list: item assignment in the loop is several times cheaper than an array's
     theta = 0.0
     rate = 0.0
     dv = accel_max * dt_s
-    for k, goal in enumerate(np.clip(target_rad, -angle_max, angle_max).tolist()):
-        err = goal - theta
+    # Where the limiter sits on the target with the target's own rate, it stays there for as
+    # long as the target's next step needs no more rate, stopping distance or acceleration than
+    # the limits give: those stretches (most of any motion) are copied, not stepped (measured:
+    # the per-sample loop was half of a washout's time). The test is on the target alone.
+    step = np.diff(goal, prepend=0.0)
+    follow = np.abs(step) <= rate_max * dt_s
+    if accel_max > 0:
+        follow &= np.abs(step) <= 2.0 * accel_max * dt_s * dt_s
+    follow &= np.abs(np.diff(step, prepend=0.0)) <= dv * dt_s
+    # run_end[k]: the first index >= k where following stops (n if it never does).
+    breaks = np.flatnonzero(~follow)
+    run_end = np.full(n + 1, n)
+    if breaks.size:
+        pos = np.searchsorted(breaks, np.arange(n + 1))
+        has = pos < breaks.size
+        run_end[has] = breaks[pos[has]]
+    goals = goal.tolist()
+    tol = 1e-12
+    sqrt = math.sqrt
+    k = 0
+    cruising = 0
+    while k < n:
+        if k > 1 and abs(theta - goals[k - 1]) <= tol and abs(rate * dt_s - (goals[k - 1] - goals[k - 2])) <= tol \
+                and run_end[k] > k:
+            j = int(run_end[k])
+            out[k:j] = goals[k:j]
+            theta = goals[j - 1]
+            rate = float(step[j - 1]) / dt_s
+            k = j
+            continue
+        # At the rate limit, far enough from the target to stay there, the angle grows by the
+        # same increment every sample: copied while that lasts (a short stay is cheaper stepped).
+        cruising = cruising + 1 if rate == rate_max or rate == -rate_max else 0
+        if cruising >= 8 and rate_max > 0:
+            j = _cruise_end(goal, k, theta, rate, dt_s, rate_max, accel_max)
+            cruising = 0
+            if j > k:
+                inc = np.full(j - k + 1, rate * dt_s)
+                inc[0] = theta
+                out[k:j] = np.cumsum(inc)[1:].tolist()  # summed in the loop's order: the loop's angles to the bit
+                theta = out[j - 1]
+                k = j
+                continue
+        err = goals[k] - theta
+        aerr = err if err >= 0.0 else -err
         # Fastest rate from which the error can still be closed with accel_max, then the rate cap.
-        stop_rate = math.sqrt(2.0 * accel_max * abs(err)) if accel_max > 0 else rate_max
-        want = min(rate_max, stop_rate, abs(err) / dt_s)
-        want = want if err >= 0 else -want
-        rate += min(max(want - rate, -dv), dv)
+        # (Comparisons, not min/max calls, in this loop: measured faster.)
+        want = aerr / dt_s
+        if want > rate_max:  # noqa: PLR1730
+            want = rate_max
+        if accel_max > 0:
+            stop_rate = sqrt(2.0 * accel_max * aerr)
+            if want > stop_rate:  # noqa: PLR1730
+                want = stop_rate
+        if err < 0.0:
+            want = -want
+        dr = want - rate
+        rate += dv if dr > dv else (-dv if dr < -dv else dr)  # noqa: FURB136
         theta += rate * dt_s
         out[k] = theta
-    return out
+        k += 1
+    return np.array(out, dtype=np.float64)
 
 
-def washout(motion: VehicleMotion, params: WashoutParams, setup: SimulatorSetup,
-            model: VestibularModel) -> CueingRun:
-    """Run the classical washout on a uniformly sampled vehicle head motion.
+@dataclass(frozen=True)
+class WashoutMotion:
+    """The platform motion the classical washout commands (no scoring).
+
+    Attributes
+    ----------
+    position_m : (n, 3) ndarray
+        Rotation-centre position [m].
+    attitude_rad : (n, 3) ndarray
+        Roll, pitch, yaw [rad], tilt included.
+    acceleration_m_s2 : (n, 3) ndarray
+        Rotation-centre acceleration [m/s^2].
+    tilt_rad : (n, 2) ndarray
+        The tilt-coordination part of roll and pitch [rad].
+    """
+
+    position_m: FloatArray
+    attitude_rad: FloatArray
+    acceleration_m_s2: FloatArray
+    tilt_rad: FloatArray
+
+
+def _cruise_end(goal: FloatArray, k: int, theta: float, rate: float, dt_s: float, rate_max: float,
+                accel_max: float) -> int:
+    """The first sample from ``k`` at which a limiter cruising at ``rate`` (the rate limit)
+    leaves it: the wanted rate, computed from the angle the cruise gives as the loop computes
+    it, is no longer the limit (the error changed sign or came within stopping distance).
+    Looks ahead in growing windows."""
+    n = goal.size
+    inc = rate * dt_s
+    sign = 1.0 if rate > 0 else -1.0
+    j, width = k, 256
+    while j < n:
+        stop = min(n, j + width)
+        steps = np.full(stop - j + 1, inc)
+        steps[0] = theta
+        before = np.cumsum(steps)[:-1]             # the angle before each sample j..stop-1
+        err = (goal[j:stop] - before) * sign
+        keep = (err > 0.0) & (err / dt_s >= rate_max)
+        if accel_max > 0:
+            keep &= np.sqrt(2.0 * accel_max * np.where(keep, err, 0.0)) >= rate_max
+        bad = np.flatnonzero(~keep)
+        if bad.size:
+            return j + int(bad[0])
+        theta = float(before[-1] + inc)
+        j, width = stop, 2 * width
+    return n
+
+
+def washout_motion(motion: VehicleMotion, params: WashoutParams) -> WashoutMotion:
+    """The classical washout's platform motion for a uniformly sampled vehicle head motion.
 
     Parameters
     ----------
@@ -137,18 +239,13 @@ def washout(motion: VehicleMotion, params: WashoutParams, setup: SimulatorSetup,
         Vehicle motion at the passenger's head, uniform time grid.
     params : WashoutParams
         Filter parameters.
-    setup : SimulatorSetup
-        Head and rotation centre on the platform.
-    model : VestibularModel
-        Vestibular model for the sensor-states.
 
     Returns
     -------
-    run : CueingRun
-        Commanded motion and sensor-states.
+    out : WashoutMotion
+        Commanded position, attitude, acceleration and tilt.
     """
     dt = motion.dt_s
-    t = motion.time_s
     f = motion.specific_force * params.scale_force
     w = motion.angular_rate * params.scale_rate
 
@@ -174,12 +271,35 @@ def washout(motion: VehicleMotion, params: WashoutParams, setup: SimulatorSetup,
         hp = second_order_highpass(params.rot_wn_rad_s[k], params.rot_zeta[k])
         hf[:, k] = np.cumsum(sosfilt_causal(discretize(hp, dt), w[:, k])) * dt
     attitude = np.column_stack([tilt_roll + hf[:, 0], tilt_pitch + hf[:, 1], hf[:, 2]])
+    return WashoutMotion(pos, attitude, acc, np.column_stack([tilt_roll, tilt_pitch]))
 
-    s_ref = sensor_states(model, motion.specific_force, motion.angular_rate, dt)
-    f_h, w_h, s_sim = simulator_sensor_states(t, attitude, acc, setup, model)
-    tilt = np.column_stack([tilt_roll, tilt_pitch])
-    return CueingRun("cwa", t, pos, attitude, acc, f_h, w_h, s_ref, s_sim, tilt,
-                     {k: _plain(v) for k, v in asdict(params).items()})
+
+def washout(motion: VehicleMotion, params: WashoutParams, setup: SimulatorSetup,
+            model: VestibularModel) -> CueingRun:
+    """Run the classical washout on a uniformly sampled vehicle head motion, and score it.
+
+    Parameters
+    ----------
+    motion : VehicleMotion
+        Vehicle motion at the passenger's head, uniform time grid.
+    params : WashoutParams
+        Filter parameters.
+    setup : SimulatorSetup
+        Head and rotation centre on the platform.
+    model : VestibularModel
+        Vestibular model for the sensor-states.
+
+    Returns
+    -------
+    run : CueingRun
+        Commanded motion and sensor-states.
+    """
+    out = washout_motion(motion, params)
+    t = motion.time_s
+    s_ref = sensor_states(model, motion.specific_force, motion.angular_rate, motion.dt_s)
+    f_h, w_h, s_sim = simulator_sensor_states(t, out.attitude_rad, out.acceleration_m_s2, setup, model)
+    return CueingRun("cwa", t, out.position_m, out.attitude_rad, out.acceleration_m_s2, f_h, w_h, s_ref, s_sim,
+                     out.tilt_rad, {k: _plain(v) for k, v in asdict(params).items()})
 
 
 def _plain(v: object) -> object:

@@ -42,6 +42,40 @@ def test_rate_limiter_respects_rate_and_acceleration_and_does_not_overshoot() ->
     assert out[-1] == pytest.approx(-0.1, abs=1e-6)
 
 
+def _stepped_limiter(target: np.ndarray, dt: float, rate_max: float, accel_max: float,
+                     angle_max: float) -> np.ndarray:
+    """The tilt limiter's definition, one sample at a time."""
+    import math
+
+    out = np.empty(target.size)
+    theta = rate = 0.0
+    for k, goal in enumerate(np.clip(target, -angle_max, angle_max).tolist()):
+        err = goal - theta
+        stop = math.sqrt(2.0 * accel_max * abs(err)) if accel_max > 0 else rate_max
+        want = math.copysign(min(rate_max, stop, abs(err) / dt), err)
+        rate += min(max(want - rate, -accel_max * dt), accel_max * dt)
+        theta += rate * dt
+        out[k] = theta
+    return out
+
+
+@pytest.mark.parametrize("limits", [(0.035, 0.09, 0.3), (0.1, 0.0, 0.3), (0.02, 5.0, 0.1), (0.5, 0.5, 0.05)])
+def test_rate_limiter_gives_the_stepped_definition(limits: tuple[float, float, float]) -> None:
+    # The limiter copies the stretches where it follows the target or cruises at the rate
+    # limit instead of stepping them; every angle must still be the stepped one's: a cruise to
+    # the bit, a followed stretch to the rounding of one step (the target itself, not the
+    # target reached by adding the error back).
+    dt = 0.01
+    t = np.arange(4000) * dt
+    rng = np.random.default_rng(3)
+    targets = [0.1 * np.sin(0.5 * t), np.where(t > 3, 0.2, 0.0), np.cumsum(rng.normal(size=t.size)) * 0.002,
+               0.3 * np.sign(np.sin(0.3 * t)), 0.05 * np.sin(3 * t), np.zeros(t.size),
+               0.004 * np.sin(0.2 * t) + np.where((t > 10) & (t < 20), -0.25, 0.0)]
+    for target in targets:
+        np.testing.assert_allclose(rate_limited_tilt(target, dt, *limits), _stepped_limiter(target, dt, *limits),
+                                   rtol=0.0, atol=1e-18)
+
+
 @pytest.mark.parametrize("name", ["cwa", "ssc"])
 def test_tilt_rate_never_above_its_limit(name: str, setup: SimulatorSetup) -> None:
     params, _ = load_params(name)
