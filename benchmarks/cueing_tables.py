@@ -15,7 +15,11 @@ make an equal use. Prints a Markdown table per case and ``BENCH <name> <value> <
 * ``..._cross_<model>_mpc_vs_ssc_objective``: the same scored with another vestibular model;
 * ``<motion>_<setting>_tuning_<algorithm>``: change of J from tuning [%].
 
-Usage: ``python benchmarks/cueing_tables.py [--tuned DIR] [--out DIR]``.
+* ``comparison_seconds``: the whole comparison's wall time; each ``simulate`` runs its
+  algorithms side by side on ``--jobs`` local processes (default every core) or on the Dask
+  scheduler ``--scheduler ADDRESS``, with the same tables as one by one.
+
+Usage: ``python benchmarks/cueing_tables.py [--tuned DIR] [--out DIR] [--jobs N] [--scheduler ADDRESS]``.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import argparse
 import json
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
@@ -39,8 +44,13 @@ MOTIONS = ("combined", "lane-change")
 CROSS_MODELS = ("young-meiry", "telban-cardullo")
 
 
+#: Where simulate runs its algorithms (``--jobs`` / ``--scheduler``), set by main().
+PARALLEL: list[str] = []
+
+
 def _simulate(motion: str, platform_model: bool, algos: list[str], files: list[Path], out: Path) -> dict | str:
-    args = ["simulate", str(data_path("motions", f"{motion}.csv")), "--stroke-use", "0.6", "-o", str(out)]
+    args = ["simulate", str(data_path("motions", f"{motion}.csv")), "--stroke-use", "0.6", "-o", str(out),
+            *PARALLEL]
     for a in algos:
         args += ["-a", a]
     if platform_model:
@@ -120,8 +130,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tuned", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--scheduler", default=None)
     args = ap.parse_args()
+    PARALLEL[:] = ([] if args.jobs is None else ["--jobs", str(args.jobs)]) + (
+        [] if args.scheduler is None else ["--scheduler", args.scheduler])
     work = args.out or Path(tempfile.mkdtemp(prefix="ytgen-tables-"))
+    t_start = time.perf_counter()
     for motion in MOTIONS:
         for platform_model in (False, True):
             setting = "platform" if platform_model else "ideal"
@@ -148,6 +163,7 @@ def main() -> None:
                 for algo in docs["tuned"]["algorithms"]:
                     change = 100.0 * (1.0 - j(docs["tuned"], algo) / j(docs["default"], algo))
                     print(f"BENCH {motion}_{setting}_tuning_{algo} {change:.1f} %")
+    print(f"BENCH comparison_seconds {time.perf_counter() - t_start:.1f} s")
 
 
 if __name__ == "__main__":

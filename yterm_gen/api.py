@@ -185,7 +185,8 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
              rotation_centre_m: Sequence[float] = (0.0, 0.0, 0.0), cueing_params: dict[str, Path | None] | None = None,
              platform_model: bool = False, gains: str | Path | None = None, alpha: float = 2.0, beta: float = 2.0,
              eval_models: Iterable[str] = (), platform: str | Path | None = None,
-             progress: Callable[[str, float], None] | None = None, servo: str | Path | None = None) -> Simulation:
+             progress: Callable[[str, float], None] | None = None, servo: str | Path | None = None,
+             jobs: int | None = 1, scheduler: str | None = None) -> Simulation:
     """Run cueing algorithms on a vehicle motion and score them (``ytgen simulate``).
 
     Parameters
@@ -222,6 +223,11 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     servo : str or Path, optional
         Servo file (``ytgen identify``) over the platform file and card profile, for the
         platform model.
+    jobs : int, optional
+        Local processes that run the algorithms side by side (None: every core; 1: in this
+        process). The results are the same.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler to run them on instead.
 
     Returns
     -------
@@ -244,7 +250,10 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
         source = motion_path(motion)
         vehicle = load_motion(source)
     others = [load_vestibular(m) for m in dict.fromkeys(eval_models)]
-    results = run_simulation(vehicle, list(dict.fromkeys(algorithms)), config, plat, progress)
+    from yterm_gen.parallel import TaskRunner
+
+    with TaskRunner(jobs, scheduler) as runner:
+        results = run_simulation(vehicle, list(dict.fromkeys(algorithms)), config, plat, progress, runner)
     doc = summary(results, vehicle, source, config)
     if others:
         doc["cross_model"] = json_ready({o.name: cross_model(results, vehicle, config, o, margins) for o in others})

@@ -66,6 +66,17 @@ def _servo_option(func: Any) -> Any:
     )(func)
 
 
+def _parallel_options(func: Any) -> Any:
+    func = click.option(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="Run the independent evaluations on this Dask distributed scheduler (host:port) instead of "
+             "local processes; needs pip install 'ytgen[dask]' and workers that see the same input files.")(func)
+    return click.option(
+        "-j", "--jobs", type=click.IntRange(1, 512), default=None,
+        help="Local processes for the independent evaluations  [default: every core]; 1 runs them in this "
+             "process. The results are the same for any number.")(func)
+
+
 def _load(platform_path: Path | None, servo_path: Path | None = None) -> Platform:
     from yterm_gen.platform import load_platform
 
@@ -364,12 +375,13 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
                    "evaluation, in summary.json under cross_model and in the report.")
 @_servo_option
 @click.option("--no-report", is_flag=True, help="Leave out OUT/report.html (its figures take most of the time).")
+@_parallel_options
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
              rotation_centre: tuple[float, float, float], cueing_params: tuple[Path, ...], cwa_params: Path | None,
              ssc_params: Path | None, mpc_params: Path | None, alpha: float, beta: float, platform_model: bool,
              gains_path: Path | None, eval_models: tuple[str, ...], servo_path: Path | None,
-             no_report: bool) -> None:
+             no_report: bool, jobs: int | None, scheduler: str | None) -> None:
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
@@ -377,6 +389,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     OUT/<algorithm>_sensors.csv and OUT/report.html (not with --no-report), all at once or not at
     all, byte-identical for the same input; with a predictive algorithm its solve times go to
     OUT/timings.json. A trajectory that would leave the platform's limits is refused (exit code 3).
+    The algorithms run side by side on --jobs processes (or a Dask --scheduler).
     """
     from yterm_gen import api
     from yterm_gen.progress import Progress
@@ -387,7 +400,8 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
         head_offset_m=head_offset, rotation_centre_m=rotation_centre,
         cueing_params=_params_files(cueing_params, {"cwa": cwa_params, "ssc": ssc_params, "mpc": mpc_params}),
         platform_model=platform_model, gains=gains_path, alpha=alpha, beta=beta, eval_models=eval_models,
-        platform=platform_path, progress=Progress("simulate").update, servo=servo_path)
+        platform=platform_path, progress=Progress("simulate").update, servo=servo_path, jobs=jobs,
+        scheduler=scheduler)
     sim.write(output, report=not no_report)
     doc, timings = sim.summary, sim.timings
     for w in doc["margin_warnings"]:
@@ -1166,18 +1180,20 @@ def calibrate_cmd(tilts: Path, output: Path, daq_config: Path | None) -> None:
               help="Cueing and evaluation rate [Hz].")
 @click.option("--range", "search_range", type=click.FloatRange(1.1, 100.0), default=4.0, show_default=True,
               help="Search each multiplier within 1/RANGE .. RANGE of the starting file's value.")
+@_parallel_options
 def tune_cueing_cmd(algorithm: str, train: tuple[Path, ...], holdout: tuple[Path, ...], output: Path,
                     platform_path: Path | None, model: str, params_file: Path | None, old_params_file: Path | None,
                     stroke_use_max: float | None, old_stroke_use_max: float | None, evaluations: int, rate: float,
-                    search_range: float) -> None:
+                    search_range: float, jobs: int | None, scheduler: str | None) -> None:
     """Tune a cueing algorithm's parameters on the indicators, judged on held-out motions.
 
     Minimises the ranking objective J (docs/cueing.md: MAG and VAR totals with missing, spurious
     and false cues weighted 2, each against a platform standing still) relative to the starting
     parameters, on the worst training motion, with the peak stroke use kept under the ceiling.
     Writes OUT/<algorithm>.toml (use it with simulate --cueing-params or compile --cueing-params)
-    and OUT/summary.json with before/after on the training and held-out motions. See
-    docs/cueing.md.
+    and OUT/summary.json with before/after on the training and held-out motions. Each
+    evaluation scores its motions side by side on --jobs processes (or a Dask --scheduler), with
+    the same result as one by one. See docs/cueing.md.
     """
     from yterm_gen.api import simulation_config
     from yterm_gen.cueing_tune import tune
@@ -1191,10 +1207,12 @@ def tune_cueing_cmd(algorithm: str, train: tuple[Path, ...], holdout: tuple[Path
     config = simulation_config(model=model, rate_hz=rate, cueing_params={algorithm: params_file})
     train_m = [read_vehicle_motion(m) for m in train]
     hold_m = [read_vehicle_motion(m) for m in holdout]
+    from yterm_gen.parallel import TaskRunner
     from yterm_gen.progress import Progress
 
-    result = tune(algorithm, train_m, hold_m, config, plat, ceiling=ceiling, max_evaluations=evaluations,
-                  search_range=search_range, progress=Progress("tune-cueing").update)
+    with TaskRunner(jobs, scheduler) as runner:
+        result = tune(algorithm, train_m, hold_m, config, plat, ceiling=ceiling, max_evaluations=evaluations,
+                      search_range=search_range, progress=Progress("tune-cueing").update, runner=runner)
     rep = result["report"]
     with staged_outputs(output) as stage:
         (stage / f"{algorithm}.toml").write_text(result["file_text"])

@@ -35,6 +35,7 @@ from cueing.motion import VehicleMotion
 from yterm_gen.config import read_toml, toml_value
 from yterm_gen.cueing_config import params_path
 from yterm_gen.errors import ConfigError, InputError, LimitError
+from yterm_gen.parallel import TaskRunner
 from yterm_gen.platform import Platform
 from yterm_gen.simulate import SimulationConfig, objective_of, simulate, still_totals
 
@@ -103,6 +104,26 @@ def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platf
                  t["canal"]["VAR_TOTAL"], float(res.stroke_use.max()), objective_of(res, config, still, t))
 
 
+#: One scoring task: algorithm, motion, settings, platform, the parameter file (a path, or a
+#: file's text for a trial) and the still platform's totals on that motion (None: compute them).
+ScoreTask = tuple[str, VehicleMotion, SimulationConfig, Platform, "Path | str", "dict[str, dict[str, float]] | None"]
+
+
+def score_task(task: ScoreTask) -> tuple[Score | None, dict[str, dict[str, float]]]:
+    """Run one scoring task (where a :class:`~yterm_gen.parallel.TaskRunner` sends it); return
+    the score and the still platform's totals on the motion."""
+    algorithm, motion, config, platform, param, still = task
+    stills = {} if still is None else {motion.name: still}
+    if isinstance(param, str):
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"{algorithm}.toml"
+            path.write_text(param)
+            result = score(algorithm, motion, config, platform, path, stills)
+    else:
+        result = score(algorithm, motion, config, platform, param, stills)
+    return result, stills.get(motion.name, still or {})
+
+
 def relative(s: Score | None, base: Score, ceiling: float) -> float:
     """The objective of one run against the untuned run on the same motion (1 = no change)."""
     if s is None:
@@ -114,7 +135,8 @@ def relative(s: Score | None, base: Score, ceiling: float) -> float:
 def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion], config: SimulationConfig,
          platform: Platform, *, ceiling: float, max_evaluations: int = 60,
          search_range: float = DEFAULT_RANGE,
-         progress: Callable[[str, float, str], None] | None = None) -> dict[str, Any]:
+         progress: Callable[[str, float, str], None] | None = None,
+         runner: TaskRunner | None = None) -> dict[str, Any]:
     """Search the algorithm's parameters on ``train``; report on ``train`` and ``holdout``.
 
     Parameters
@@ -136,6 +158,9 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
     progress : callable, optional
         Called as ``progress(step, fraction, detail)`` after each evaluation of the search and
         when each phase (baseline, search, judging) is done.
+    runner : TaskRunner, optional
+        Where the motions of each evaluation are scored (default: in this process); the result
+        is the same wherever they run.
 
     Returns
     -------
@@ -149,47 +174,54 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
         if progress is not None:
             progress(step, fraction, detail)
 
-    stills: dict[str, dict[str, dict[str, float]]] = {}  # per motion: the still platform's totals, computed once
-    base_train = [score(algorithm, m, config, platform, base_file, stills) for m in train]
-    base_hold = [score(algorithm, m, config, platform, base_file, stills) for m in holdout]
+    runner = runner or TaskRunner(jobs=1)
+    # Per motion: the still platform's totals, computed once, by the baseline's tasks.
+    stills: dict[str, dict[str, dict[str, float]]] = {}
+
+    def score_all(param: Path | str, motions: list[VehicleMotion]) -> list[Score | None]:
+        tasks = [(algorithm, m, config, platform, param, stills.get(m.name)) for m in motions]
+        out = runner.map(score_task, tasks)
+        for m, (_, still) in zip(motions, out, strict=True):
+            stills.setdefault(m.name, still)
+        return [s for s, _ in out]
+
+    base_all = score_all(base_file, train + holdout)
+    base_train, base_hold = base_all[:len(train)], base_all[len(train):]
     tell("baseline", 1.0, f"{len(train) + len(holdout)} motions scored with the starting parameters")
     for m, b in zip(train + holdout, base_train + base_hold, strict=True):
         if b is None:
             raise InputError(f"{m.name}: the untuned {algorithm} already leaves the platform's limits; "
                              "nothing to tune from")
-    with tempfile.TemporaryDirectory() as tmp:
-        trial = Path(tmp) / f"{algorithm}.toml"
 
-        def evaluate(x: np.ndarray, motions: list[VehicleMotion]) -> list[Score | None]:
-            mult = {k: math.exp(float(np.clip(v, -bound, bound))) for k, v in zip(keys, x, strict=True)}
-            trial.write_text(param_file_text(algorithm, base_file, mult, "trial"))
-            return [score(algorithm, m, config, platform, trial, stills) for m in motions]
+    def evaluate(x: np.ndarray, motions: list[VehicleMotion]) -> list[Score | None]:
+        mult = {k: math.exp(float(np.clip(v, -bound, bound))) for k, v in zip(keys, x, strict=True)}
+        return score_all(param_file_text(algorithm, base_file, mult, "trial"), motions)
 
-        done, best_seen = [0], [math.inf]
+    done, best_seen = [0], [math.inf]
 
-        def objective(x: np.ndarray) -> float:
-            runs = evaluate(x, train)
-            rel = [relative(s, b, ceiling) for s, b in zip(runs, base_train, strict=True)]
-            # The worst training motion leads (one motion's large gain must not buy another's loss);
-            # a tenth of the mean breaks ties between equally bad worst cases.
-            value = float(max(rel) + 0.1 * (np.mean(rel) - 1.0))
-            done[0] += 1
-            best_seen[0] = min(best_seen[0], value)
-            tell("search", min(done[0] / max_evaluations, 0.999),
-                 f"evaluation {done[0]}/{max_evaluations}, best objective {best_seen[0]:.3f}")
-            return value
+    def objective(x: np.ndarray) -> float:
+        runs = evaluate(x, train)
+        rel = [relative(s, b, ceiling) for s, b in zip(runs, base_train, strict=True)]
+        # The worst training motion leads (one motion's large gain must not buy another's loss);
+        # a tenth of the mean breaks ties between equally bad worst cases.
+        value = float(max(rel) + 0.1 * (np.mean(rel) - 1.0))
+        done[0] += 1
+        best_seen[0] = min(best_seen[0], value)
+        tell("search", min(done[0] / max_evaluations, 0.999),
+             f"evaluation {done[0]}/{max_evaluations}, best objective {best_seen[0]:.3f}")
+        return value
 
-        x0 = np.zeros(len(keys))
-        simplex = np.vstack([x0] + [x0 + 0.4 * np.eye(len(keys))[i] for i in range(len(keys))])
-        opt = minimize(objective, x0, method="Nelder-Mead",
-                       options={"maxfev": max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
-        x = np.clip(opt.x, -bound, bound)
-        best = objective(x)
-        if best >= objective(x0):
-            x, best = x0, 1.0  # no improvement found: keep the file's values
-        tell("search", 1.0, f"{done[0]} evaluations, objective {best:.3f}")
-        tuned_train = evaluate(x, train)
-        tuned_hold = evaluate(x, holdout)
+    x0 = np.zeros(len(keys))
+    simplex = np.vstack([x0] + [x0 + 0.4 * np.eye(len(keys))[i] for i in range(len(keys))])
+    opt = minimize(objective, x0, method="Nelder-Mead",
+                   options={"maxfev": max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
+    x = np.clip(opt.x, -bound, bound)
+    best = objective(x)
+    if best >= objective(x0):
+        x, best = x0, 1.0  # no improvement found: keep the file's values
+    tell("search", 1.0, f"{done[0]} evaluations, objective {best:.3f}")
+    tuned_all = evaluate(x, train + holdout)
+    tuned_train, tuned_hold = tuned_all[:len(train)], tuned_all[len(train):]
     mult = {k: math.exp(float(v)) for k, v in zip(keys, x, strict=True)}
 
     def rows(motions: list[VehicleMotion], before: list[Score | None], after: list[Score | None]) -> list[Any]:

@@ -42,6 +42,7 @@ from yterm_gen.card import CardProfile, default_card_path, load_card_profile
 from yterm_gen.compiler.gains import default_gains_path, load_gains
 from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
 from yterm_gen.errors import InputError, LimitError
+from yterm_gen.parallel import TaskRunner
 from yterm_gen.platform import Platform
 from yterm_gen.servo.model import CardGains, drive_forces, torque_limit
 from yterm_gen.servo.platform_sim import ServoPlatform
@@ -473,8 +474,14 @@ def prepare_motion(motion: VehicleMotion, config: SimulationConfig) -> VehicleMo
     return resample(transfer_to_head(motion, config.head_offset_m), 1.0 / config.rate_hz)
 
 
+def algorithm_task(task: tuple[str, VehicleMotion, SimulationConfig, Platform, SimulatorSetup]) -> AlgorithmResult:
+    """:func:`run_algorithm` on one tuple of its arguments (a task a TaskRunner sends)."""
+    return run_algorithm(*task)
+
+
 def simulate(motion: VehicleMotion, algorithms: list[str], config: SimulationConfig,
-             platform: Platform, progress: Callable[[str, float], None] | None = None) -> list[AlgorithmResult]:
+             platform: Platform, progress: Callable[[str, float], None] | None = None,
+             runner: TaskRunner | None = None) -> list[AlgorithmResult]:
     """Run every requested algorithm on a motion.
 
     Parameters
@@ -489,6 +496,9 @@ def simulate(motion: VehicleMotion, algorithms: list[str], config: SimulationCon
         Platform and limits.
     progress : callable, optional
         Called as ``progress(algorithm, fraction)``; with 1.0 when an algorithm is done.
+    runner : TaskRunner, optional
+        Runs the algorithms side by side (the results are the same); progress is then told
+        only when they are all done.
 
     Returns
     -------
@@ -497,6 +507,12 @@ def simulate(motion: VehicleMotion, algorithms: list[str], config: SimulationCon
     """
     head = prepare_motion(motion, config)
     setup = SimulatorSetup(platform.geometry.home_pose, platform.head_m, config.rotation_centre_m)
+    if runner is not None and runner.parallel(len(algorithms)):
+        results = runner.map(algorithm_task, [(a, head, config, platform, setup) for a in algorithms])
+        for a in algorithms:
+            if progress is not None:
+                progress(a, 1.0)
+        return results
     results = []
     for a in algorithms:
         if progress is not None:

@@ -1,0 +1,87 @@
+"""Studies on several cores and on a Dask cluster: the same outputs as one by one."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from yterm_gen.errors import YtgenError
+from yterm_gen.parallel import TaskRunner, local_cores
+
+
+def ytgen(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=300,
+                          check=False)
+
+
+def files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[str]:
+    """A Dask scheduler with two single-threaded workers, started here and stopped after."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40) as lc:
+        yield lc.scheduler_address
+
+
+def _fails_on_three(x: int) -> int:
+    if x == 3:
+        raise YtgenError("three is refused")
+    return x * x
+
+
+def test_a_runner_keeps_the_order_and_raises_a_task_error_here() -> None:
+    assert local_cores() >= 1
+    for jobs in (1, 2):
+        with TaskRunner(jobs) as r:
+            assert r.map(abs, [-3, 1, -2, 5, -8]) == [3, 1, 2, 5, 8]
+            with pytest.raises(YtgenError, match="three is refused"):
+                r.map(_fails_on_three, [1, 2, 3, 4])
+    with pytest.raises(ValueError):
+        TaskRunner(0)
+
+
+@pytest.mark.slow
+def test_tune_cueing_writes_the_same_files_on_one_core_two_and_a_dask_cluster(tmp_path: Path, cluster: str) -> None:
+    args = ["tune-cueing", "-a", "cwa", "--train", "tm1", "--train", "surge-step", "--holdout", "tm2",
+            "--evaluations", "6"]
+    out = {}
+    for label, extra in (("serial", ["-j", "1"]), ("two", ["-j", "2"]), ("dask", ["--scheduler", cluster])):
+        proc = ytgen(*args, "-o", str(tmp_path / label), *extra)
+        assert proc.returncode == 0, proc.stderr
+        out[label] = files(tmp_path / label)
+    assert set(out["serial"]) == {"cwa.toml", "summary.json"}
+    assert out["two"] == out["serial"]
+    assert out["dask"] == out["serial"]
+
+
+@pytest.mark.slow
+def test_simulate_writes_the_same_files_on_one_core_two_and_a_dask_cluster(tmp_path: Path, cluster: str) -> None:
+    args = ["simulate", "combined", "-a", "cwa", "-a", "ssc", "-a", "mpc", "--no-report"]
+    out = {}
+    for label, extra in (("serial", ["-j", "1"]), ("two", ["-j", "2"]), ("dask", ["--scheduler", cluster])):
+        proc = ytgen(*args, "-o", str(tmp_path / label), *extra)
+        assert proc.returncode == 0, proc.stderr
+        out[label] = files(tmp_path / label)
+        out[label].pop("timings.json")  # solve times: measured, not results
+    assert {"summary.json", "mpc_pose.csv", "ssc_sensors.csv"} <= set(out["serial"])
+    assert out["two"] == out["serial"]
+    assert out["dask"] == out["serial"]
+
+
+@pytest.mark.slow  # waits out the 5 s connection timeout
+def test_a_scheduler_that_does_not_answer_is_a_one_line_error(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    proc = ytgen("simulate", "tm1", "-a", "cwa", "-a", "ssc", "-o", str(tmp_path / "o"), "--no-report",
+                 "--scheduler", "tcp://127.0.0.1:9")
+    assert proc.returncode == 1, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert "Traceback" not in proc.stderr and "no Dask scheduler answers" in err[-1], proc.stderr
+    assert not (tmp_path / "o").exists()

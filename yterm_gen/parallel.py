@@ -1,0 +1,141 @@
+"""Independent evaluations spread over this machine's cores or a Dask cluster, results in order.
+
+``tune-cueing``, ``simulate`` and the comparison benchmark hand their independent evaluations
+(a motion scored with one parameter set, one algorithm on one motion) to a :class:`TaskRunner`:
+
+* ``jobs=1``: in this process, one after another (the reference every other way must equal);
+* ``jobs=N`` (the default is every core this process may use): a pool of N worker processes on
+  this machine. On Linux they are forked from this process, which has already imported what the
+  tasks need, so a pool costs milliseconds to start; elsewhere they are spawned;
+* ``scheduler="HOST:PORT"``: the tasks go to an existing Dask distributed scheduler (the
+  optional dependency ``pip install 'ytgen[dask]'``), whose workers must run the same ytgen and
+  see the same input files (a parameter file named on the command line is read where the task
+  runs).
+
+Every task is a module-level function of picklable arguments that computes the same numbers
+wherever it runs, so a parallel run's outputs are byte-identical to a serial run's (tested).
+Exceptions raised in a task are raised again here, the first in task order.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from types import TracebackType
+from typing import Any, Self, TypeVar
+
+from yterm_gen.errors import YtgenError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def local_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _one_blas_thread() -> None:
+    """A worker's linear algebra on one thread: the workers already share the cores (measured:
+    two workers of two BLAS threads each on two cores ran the comparison slower; one thread is
+    faster even alone on these matrix sizes). Dask's workers are started so by Dask."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
+class TaskRunner:
+    """Runs independent tasks serially, on a local process pool or on a Dask cluster.
+
+    Use it as a context manager: the pool or the cluster connection is opened at the first
+    :meth:`map` with more than one task and closed on exit.
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Local worker processes (default: :func:`local_cores`); 1 runs in this process.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port`` or ``host:port``); when
+        given, ``jobs`` is not used.
+    """
+
+    def __init__(self, jobs: int | None = None, scheduler: str | None = None) -> None:
+        if jobs is not None and jobs < 1:
+            raise ValueError("jobs must be at least 1")
+        self.jobs = local_cores() if jobs is None else int(jobs)
+        self.scheduler = scheduler
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Shut the pool down or leave the cluster."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    @property
+    def description(self) -> str:
+        """Where the tasks run, for messages and reports."""
+        if self.scheduler:
+            return f"Dask scheduler {self.scheduler}"
+        return "this process" if self.jobs == 1 else f"{self.jobs} local processes"
+
+    def parallel(self, tasks: int) -> bool:
+        """Whether ``tasks`` tasks would leave this process."""
+        return bool(self.scheduler) or (self.jobs > 1 and tasks > 1)
+
+    def map(self, fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
+        """``[fn(x) for x in items]``, the calls spread over the workers.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (it is sent to the workers by reference).
+        items : iterable
+            One argument per task, picklable.
+
+        Returns
+        -------
+        results : list
+            In the order of ``items``.
+        """
+        tasks = list(items)
+        if self.scheduler:
+            client = self._dask_client()
+            futures = client.map(fn, tasks, pure=False)
+            return list(client.gather(futures))
+        if not self.parallel(len(tasks)):
+            return [fn(x) for x in tasks]
+        if self._pool is None:
+            method = "fork" if sys.platform.startswith("linux") else "spawn"
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context(method),
+                                             initializer=_one_blas_thread)
+        return list(self._pool.map(fn, tasks))
+
+    def _dask_client(self) -> Any:
+        if self._client is None:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise YtgenError("--scheduler needs Dask's distributed scheduler: pip install 'ytgen[dask]'") from None
+            try:
+                self._client = Client(self.scheduler, timeout=5, set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise YtgenError(f"--scheduler {self.scheduler}: no Dask scheduler answers there ({exc})") from None
+        return self._client
