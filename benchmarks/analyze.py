@@ -34,6 +34,7 @@ from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.compiler.plan import LogRequest
 from yterm_gen.daq_config import default_daq_path, load_daq
 from yterm_gen.emulator.daq import RunTruth, daq_samples, lvm_text
+from yterm_gen.manifest import manifest_json
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path, resource_dir
 from yterm_gen.simulate import motion_csv
@@ -51,8 +52,8 @@ def synthesize(folder: Path) -> None:
     opts = CompileOptions(default_platform_path(), card, default_gains_path(), resource_dir("templates"))
     opts = replace(opts, log=LogRequest(("pos", "err"), 0.05, "stream"))
     res = compile_file(drive, opts)
-    man = res.manifest
-    (folder / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    (folder / "manifest.json").write_text(manifest_json(res.manifest))
+    man = json.loads((folder / "manifest.json").read_text())
     plat = load_platform(default_platform_path())
     cmd = Command.from_manifest(man)
     dt = cmd.sample_period_s

@@ -161,8 +161,9 @@ def channel_scores(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, margin: fl
         step_cls = np.where(cls[1:] == cls[:-1], cls[1:], "")
     else:
         # Each step with an active end goes to the worse class of its two ends.
-        rank = {c: i for i, c in enumerate(SEVERITY)}
-        r = np.array([rank.get(c, len(SEVERITY)) for c in cls])
+        r = np.full(cls.shape, len(SEVERITY))
+        for i, c in enumerate(SEVERITY):
+            r[cls == c] = i
         worse = np.minimum(r[1:], r[:-1])
         step_cls = np.array([*SEVERITY, ""], dtype="<U8")[worse]
     mag, var, mag2, var2, tim = {}, {}, {}, {}, {}

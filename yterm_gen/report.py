@@ -96,9 +96,49 @@ def indicator_units(unit: str) -> tuple[str, str]:
     return mag, unit
 
 
+#: Margins of a column of panels [in]: room for the legend above, the time label below, the value
+#: labels to the left, and between panels (more when each panel has a title).
+MARGIN_IN = {"top": 0.45, "bottom": 0.55, "left": 0.9, "right": 0.2, "gap": 0.12, "gap_titled": 0.38}
+
+
+def panel_figure(rows: int, row_height_in: float, *, titled: bool = False,
+                 width_in: float = 10.0) -> tuple[Figure, NDArray[Any]]:
+    """A column of panels sharing the time axis, with margins fixed in inches.
+
+    Fixed margins, not matplotlib's constrained layout: measured, the layout was half of every
+    report figure's time (its tick and text extents computed again for each panel). Fixed in
+    inches, they keep every label inside the image at any figure height.
+
+    Parameters
+    ----------
+    rows : int
+        Panels.
+    row_height_in : float
+        Figure height per panel [in].
+    titled : bool
+        Each panel has a title (more room between panels).
+    width_in : float
+        Figure width [in].
+
+    Returns
+    -------
+    fig : Figure
+    axes : (rows,) ndarray of Axes
+    """
+    height = rows * row_height_in
+    m = MARGIN_IN
+    gap = m["gap_titled"] if titled else m["gap"]
+    axes_h = (height - m["top"] - m["bottom"] - gap * (rows - 1)) / rows
+    fig = Figure(figsize=(width_in, height))
+    fig.subplots_adjust(left=m["left"] / width_in, right=1.0 - m["right"] / width_in, bottom=m["bottom"] / height,
+                        top=1.0 - m["top"] / height, hspace=gap / axes_h)
+    return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+
+
 def figure_legend(fig: Figure, handles: Sequence[Any], ncols: int = 5) -> None:
-    """One legend above every panel of a figure, outside the data (constrained layout)."""
-    fig.legend(handles=list(handles), loc="outside upper center", ncols=ncols, fontsize=8, frameon=False)
+    """One legend above every panel of a figure, in the top margin of :func:`panel_figure`."""
+    fig.legend(handles=list(handles), loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.04 / fig.get_figheight()),
+               ncols=ncols, fontsize=8, frameon=False)
 
 
 def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str = "{:.1f}") -> str:
@@ -152,8 +192,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
         parts.append(f"<h2>{organ} sensor-states</h2>")
         for k, axis in enumerate("xyz"):
             col = (0 if prefix == "oto" else 3) + k
-            fig = Figure(figsize=(10, 2.2 * len(results)), layout="constrained")
-            axes = fig.subplots(len(results), 1, sharex=True, squeeze=False)[:, 0]
+            fig, axes = panel_figure(len(results), 2.2, titled=True)
             handles: list[Any] = []
             for ax, res in zip(axes, results, strict=True):
                 handles = plot_sensor_states(ax, res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col], margin,
@@ -165,8 +204,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             parts.append(img_tag(fig, f"{organ} {axis}"))
     parts.append("<h2>Platform trajectory</h2>")
     # One panel per degree of freedom, one line per algorithm (the colours name the algorithms).
-    fig = Figure(figsize=(10, 8), layout="constrained")
-    panels = fig.subplots(6, 1, sharex=True)
+    fig, panels = panel_figure(6, 8 / 6)
     lines: list[Any] = []
     for i, res in enumerate(results):
         color = f"C{i}"

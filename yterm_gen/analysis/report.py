@@ -15,6 +15,7 @@ from yterm_gen.report import (
     html_table,
     img_tag,
     indicator_units,
+    panel_figure,
     plot_sensor_states,
 )
 from yterm_gen.tables import csv_file
@@ -63,11 +64,8 @@ def csv_files(res: RunAnalysis) -> dict[str, str]:
     return out
 
 
-def _fig(rows: int, height: float = 2.0) -> tuple[Figure, Any]:
-    # Constrained layout keeps every label inside the image (a fixed bottom margin clipped the
-    # time label of short figures).
-    fig = Figure(figsize=(10, height * rows), layout="constrained")
-    return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+def _fig(rows: int, height: float = 2.0, titled: bool = False) -> tuple[Figure, Any]:
+    return panel_figure(rows, height, titled=titled)
 
 
 def _stride(n: int, most: int = 4000) -> slice:
@@ -112,7 +110,7 @@ def _figures(res: RunAnalysis) -> list[str]:
     if res.s_ref is not None and res.margins is not None:
         source = "imu" if "imu" in res.states else "kinematics"
         unit = res.unit
-        fig, axs = _fig(6, 1.5)
+        fig, axs = _fig(6, 1.5, titled=True)
         handles: list[Any] = []
         for k, ch in enumerate(CHANNELS):
             handles = plot_sensor_states(axs[k], res.grid_s[kg], res.s_ref[kg, k], res.states[source][kg, k],
