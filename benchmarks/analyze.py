@@ -1,6 +1,6 @@
 """Analysis figures. Prints ``BENCH <name> <value> <unit>`` lines.
 
-A 10-minute run analysed end to end (target under 5 s): the 10-minute synthetic drive compiled on
+A 10-minute run analysed end to end, in process and as a process (target 2.5 s as a process): the 10-minute synthetic drive compiled on
 a card profile without a line limit and at 115200 baud (the real card could hold neither the
 program nor a 50 ms stream), a card log of positions and errors every 50 ms, and a 1 kHz DAQ file
 with 8 channels (three accelerometers, two gyros, the sync line and two spare channels). The log
@@ -13,6 +13,7 @@ writing summary.json, the CSVs and index.html.
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -34,7 +35,7 @@ from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.compiler.plan import LogRequest
 from yterm_gen.daq_config import default_daq_path, load_daq
 from yterm_gen.emulator.daq import RunTruth, daq_samples, lvm_text
-from yterm_gen.manifest import manifest_json
+from yterm_gen.manifest import manifest_json, side_files
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path, resource_dir
 from yterm_gen.simulate import motion_csv
@@ -52,7 +53,9 @@ def synthesize(folder: Path) -> None:
     opts = CompileOptions(default_platform_path(), card, default_gains_path(), resource_dir("templates"))
     opts = replace(opts, log=LogRequest(("pos", "err"), 0.05, "stream"))
     res = compile_file(drive, opts)
-    (folder / "manifest.json").write_text(manifest_json(res.manifest))
+    (folder / "manifest.json").write_text(manifest_json(res.manifest))  # as ytgen run keeps it
+    for name, data in side_files(res.manifest, folder, folder, res.files).items():
+        (folder / name).write_bytes(data)
     man = json.loads((folder / "manifest.json").read_text())
     plat = load_platform(default_platform_path())
     cmd = Command.from_manifest(man)
@@ -105,7 +108,15 @@ def main() -> None:
         if result.exit_code != 0:
             raise SystemExit(result.output)
         doc = json.loads((Path(tmp) / "report" / "summary.json").read_text())["runs"][0]
-        print(f"BENCH analyze_10min_seconds {elapsed:.3f} s  # target < 5 s (in process; the analysis modules are imported inside the timing)")
+        print(f"BENCH analyze_10min_seconds {elapsed:.3f} s  # in process; the analysis modules are imported inside the timing")
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "yterm_gen", "analyze", str(run), "-o", str(Path(tmp) / "report2")],
+                              capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise SystemExit(proc.stderr)
+        print(f"BENCH analyze_10min_process_seconds {time.perf_counter() - t0:.3f} s  # target 2.5 s, as a user runs it")
+        size = (run / "manifest.json").stat().st_size / 1e6
+        print(f"BENCH analyze_manifest_size {size:.2f} MB  # the cueing reference in its .npy side file")
         print(f"BENCH analyze_alignment_jitter_rms {doc['alignment']['jitter_rms_s'] * 1e3:.4f} ms")
         print(f"BENCH analyze_clock_residual_rms {doc['card_clock']['residual_rms_counts']:.3f} counts")
         lvm_readers(run / "daq.lvm")

@@ -11,6 +11,7 @@ each executed motion per axis, and the relative change the segmentation makes (t
 from __future__ import annotations
 
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.cueing_config import load_vestibular
 from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
 from yterm_gen.link.client import CardClient, open_port
+from yterm_gen.manifest import reference_series
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
@@ -63,8 +65,10 @@ def executed_scores(tolerance: float) -> dict[str, tuple[float, float]]:
     start = next(s for s, v in model.output_log if v & 1)
     samples = np.array([s for s, _, _ in model.truth])
     true = np.array([t for _, _, t in model.truth])
-    ref_t = np.array(m["cueing"]["reference"]["time_s"])
-    s_ref = np.array(m["cueing"]["reference"]["s_ref"])
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / m["cueing"]["reference"]["file"]).write_bytes(res.files[m["cueing"]["reference"]["file"]])
+        series = reference_series(m, Path(tmp), Path(tmp) / "manifest.json")
+    ref_t, s_ref = series["time_s"], series["s_ref"]
     # Card samples from the contour start, on the cueing grid (10 samples = 10 ms).
     t_card = (samples - start) * model.dt
     keep = (t_card >= -1e-9) & (t_card <= ref_t[-1] + 1e-9)

@@ -220,9 +220,11 @@ def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1
 
         (folder / "arrays.csv").write_text(_collect_arrays(c, res.manifest["logging"],
                                                             res.manifest["card_profile"]["torque_unit"]))
-    from yterm_gen.manifest import manifest_json
+    from yterm_gen.manifest import manifest_json, side_files
 
     (folder / "manifest.json").write_text(manifest_json(res.manifest))
+    for name, data in side_files(res.manifest, folder, folder, res.files).items():
+        (folder / name).write_bytes(data)
     (folder / "run.json").write_text(json.dumps({"schema": "ytgen-run/1", "status": "done",
                                                   "program_sha256": res.manifest["program"]["sha256"]}) + "\n")
     truth = write_daq_files(folder, model, load_platform(default_platform_path()), seed=seed,

@@ -197,6 +197,14 @@ def test_missing_files_and_foreign_manifest(tm1_run, tmp_path: Path) -> None:  #
     (run / "manifest.json").write_text("{not json")
     _refused(run, "not readable JSON")
     (run / "manifest.json").write_text(good)
+    # The cueing reference's side file: missing, or not the one the manifest's sha256 names.
+    side = run / "tm1.reference.npy"
+    data = side.read_bytes()
+    side.unlink()
+    _refused(run, "tm1.reference.npy: the manifest's cueing reference file is missing")
+    side.write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+    _refused(run, "tm1.reference.npy: does not match its manifest")
+    side.write_bytes(data)
     rec = json.loads((run / "run.json").read_text())
     rec["program_sha256"] = "0" * 64
     (run / "run.json").write_text(json.dumps(rec))

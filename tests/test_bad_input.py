@@ -114,6 +114,15 @@ def test_a_wrong_manifest_is_refused_before_the_card_is_touched(tmp_path: Path, 
     assert not (tmp_path / "r").exists()
 
 
+def test_run_refuses_a_program_without_its_cueing_reference_file(tmp_path: Path, built: Path) -> None:
+    folder = tmp_path / "b"
+    shutil.copytree(built, folder)
+    (folder / "surge-step.reference.npy").unlink()
+    refused(ytgen("run", str(folder / "surge-step.manifest.json"), "--port", "/dev/ytgen-none", "-o",
+                  str(tmp_path / "r"), "--yes"), "surge-step.reference.npy", "missing")
+    assert not (tmp_path / "r").exists()
+
+
 def test_analyze_refuses_a_manifest_with_a_zero_sample_period(tmp_path: Path, built: Path) -> None:
     run = tmp_path / "run"
     run.mkdir()

@@ -4,6 +4,7 @@ import hashlib
 import itertools
 import json
 import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.compiler.segment import segment_adaptive, segment_fixed
 from yterm_gen.dmc import parse_program
 from yterm_gen.dmc.lint import lint
+from yterm_gen.errors import InputError
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
 PROFILE = load_card_profile(default_card_path())
@@ -131,7 +133,22 @@ def test_manifest_contents(combined: object) -> None:
     m = combined.manifest  # type: ignore[attr-defined]
     assert m["schema"] == "ytgen-manifest/1"
     assert m["input"]["kind"] == "vehicle motion" and m["cueing"]["algorithm"] == "ssc"
-    assert len(m["cueing"]["reference"]["s_ref"]) == len(m["cueing"]["reference"]["time_s"])
+    # The cueing reference's series live in the side file the manifest names, checked by sha256.
+    from yterm_gen.manifest import REFERENCE_SERIES, reference_series
+
+    ref = m["cueing"]["reference"]
+    assert ref["file"] == "combined.reference.npy" and not set(ref) & {k for k, _ in REFERENCE_SERIES}
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / ref["file"]).write_bytes(combined.files[ref["file"]])  # type: ignore[attr-defined]
+        series = reference_series(m, Path(tmp), Path(tmp) / "m.json")
+        assert series is not None and series["s_ref"].shape == (ref["rows"], 6) == series["s_sim"].shape
+        assert series["time_s"].shape == (ref["rows"],) and np.all(np.diff(series["time_s"]) > 0)
+        (Path(tmp) / ref["file"]).write_bytes(combined.files[ref["file"]][:-8])  # type: ignore[attr-defined]
+        with pytest.raises(InputError, match=r"combined.reference.npy: does not match its manifest"):
+            reference_series(m, Path(tmp), Path(tmp) / "m.json")
+        (Path(tmp) / ref["file"]).unlink()
+        with pytest.raises(InputError, match=r"combined.reference.npy: the manifest's cueing reference file is missing"):
+            reference_series(m, Path(tmp), Path(tmp) / "m.json")
     assert m["logging"]["strategy"] == "stream" and m["logging"]["columns"][0] == "time"
     assert m["sync"]["toggles"] and m["sync"]["bit_run"] == 1 and m["sync"]["bit_sync"] == 2
     starts = m["contour"]["segment_start_samples"]

@@ -960,7 +960,7 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
     the platform on its park. Asks for confirmation (a person may be on the platform). Turns the
     servos on (SH), starts the program, renews the card's watchdog, and writes RUN/card.log
     (every streamed line with a host timestamp), RUN/arrays.csv (recorded arrays, if any),
-    RUN/manifest.json and RUN/run.json. Ctrl-C, SIGTERM, SIGHUP, the deadline or a link error
+    RUN/manifest.json (with its side file, the cueing reference) and RUN/run.json. Ctrl-C, SIGTERM, SIGHUP, the deadline or a link error
     take the one fault stop (ST, then the program's controlled stop and descent to the park);
     what the card reports afterwards is recorded. Exit code 1 if the run did not complete.
     """
@@ -992,8 +992,10 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
 
         with stop_signals():
             result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s)
+    from yterm_gen.manifest import side_files
+
     with staged_outputs(output) as stage:
-        write_run_files(stage, result, manifest.read_text())
+        write_run_files(stage, result, manifest.read_text(), side_files(doc, manifest.parent, manifest))
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
     if result["status"] != "done":
         stop = "; ".join(result["run"].get("stop", [])) or "no stop was needed"

@@ -145,3 +145,114 @@ def manifest_json(manifest: dict[str, Any]) -> str:
             body = ",".join(row % tuple(r) for r in arr.tolist())
         text = text.replace(f'"\\u0000array{i}\\u0000"', "[" + body + "]", 1)
     return text + "\n"
+
+
+#: The cueing reference's series, in the columns of its side file (``<name>.reference.npy``).
+REFERENCE_SERIES = (("time_s", 1), ("vehicle_head_specific_force", 3), ("vehicle_head_angular_rate", 3),
+                    ("s_ref", 6), ("s_sim", 6))
+
+
+def split_reference(manifest: dict[str, Any], name: str) -> tuple[str, bytes] | None:
+    """Move the cueing reference's series out of a manifest into a binary side file.
+
+    The series (for a 10-minute drive, 9 of the manifest's 9.4 MB as JSON) become one ``.npy``
+    array of float64, one row per cueing sample and the columns of :data:`REFERENCE_SERIES`; the
+    manifest keeps the file's name, its sha256, its shape and the column layout. ``.npy`` is
+    numpy's own format (``numpy.load``), written without a timestamp, so the same input gives
+    the same bytes.
+
+    Parameters
+    ----------
+    manifest : dict
+        A compiled manifest whose ``cueing.reference`` holds the series (changed in place).
+    name : str
+        The program's name.
+
+    Returns
+    -------
+    side : (str, bytes) or None
+        The side file's name and content; None without a cueing reference.
+    """
+    import hashlib
+    import io
+
+    import numpy as np
+
+    ref = (manifest.get("cueing") or {}).get("reference")
+    if not ref or "file" in ref:
+        return None
+    cols = [np.asarray(ref.pop(key), dtype=np.float64).reshape(-1, width) for key, width in REFERENCE_SERIES]
+    table = np.ascontiguousarray(np.hstack(cols))
+    buf = io.BytesIO()
+    np.save(buf, table, allow_pickle=False)
+    data = buf.getvalue()
+    file = f"{name}.reference.npy"
+    ref.update({"file": file, "sha256": hashlib.sha256(data).hexdigest(), "rows": int(table.shape[0]),
+                "columns": [[key, width] for key, width in REFERENCE_SERIES]})  # in file order
+    return file, data
+
+
+def side_files(manifest: dict[str, Any], folder: Path, path: Path,
+               files: dict[str, bytes] | None = None) -> dict[str, bytes]:
+    """The side files a manifest names (the cueing reference), read from ``folder`` (or taken
+    from ``files``, a compilation's outputs by name) and checked against their sha256; what
+    ``ytgen run`` keeps beside the manifest in a run folder.
+
+    Raises InputError naming the file when one is missing or differs.
+    """
+    import hashlib
+
+    out: dict[str, bytes] = {}
+    ref = (manifest.get("cueing") or {}).get("reference")
+    if isinstance(ref, dict) and "file" in ref:
+        if not isinstance(ref["file"], str) or not isinstance(ref.get("sha256"), str):
+            raise InputError(f"{path}: key 'cueing.reference' must name its file and sha256")
+        side = folder / Path(ref["file"]).name
+        try:
+            data = files[side.name] if files is not None and side.name in files else side.read_bytes()
+        except OSError:
+            raise InputError(f"{side}: the manifest's cueing reference file is missing (it is written "
+                             "beside the manifest; copy both)") from None
+        if hashlib.sha256(data).hexdigest() != ref["sha256"]:
+            raise InputError(f"{side}: does not match its manifest (sha256 differs); recompile")
+        out[side.name] = data
+    return out
+
+
+def reference_series(manifest: dict[str, Any], folder: Path, path: Path) -> dict[str, Any] | None:
+    """The cueing reference's series by name (``time_s`` (n,), ``s_ref`` (n, 6), ...), from the
+    side file in ``folder`` or, in a manifest written before the side file, from the manifest
+    itself; None without a cueing reference."""
+    import io
+
+    import numpy as np
+
+    ref = (manifest.get("cueing") or {}).get("reference")
+    if not ref:
+        return None
+    if "file" not in ref:
+        return {key: np.asarray(ref[key], dtype=np.float64) for key, _ in REFERENCE_SERIES if key in ref}
+    data = side_files(manifest, folder, path)[Path(ref["file"]).name]
+    try:
+        table = np.load(io.BytesIO(data), allow_pickle=False)
+    except ValueError as exc:
+        raise InputError(f"{folder / Path(ref['file']).name}: not a numpy array file ({exc})") from None
+    layout = ref.get("columns")
+    if (not isinstance(layout, list) or not all(isinstance(c, list) and len(c) == 2 and isinstance(c[0], str)
+                                                and isinstance(c[1], int) and c[1] > 0 for c in layout)):
+        raise InputError(f"{path}: key 'cueing.reference.columns' must be a list of [name, width]")
+    width_of = dict(REFERENCE_SERIES)
+    missing = [k for k in ("time_s", "s_ref", "s_sim") if width_of[k] != dict(map(tuple, layout)).get(k)]
+    if missing:
+        raise InputError(f"{path}: key 'cueing.reference.columns' lacks {', '.join(missing)} (or their widths)")
+    total = sum(w for _, w in layout)
+    if table.ndim != 2 or table.shape != (ref.get("rows"), total):
+        raise InputError(f"{folder / Path(ref['file']).name}: shape {table.shape}, expected "
+                         f"({ref.get('rows')}, {total})")
+    out: dict[str, Any] = {}
+    col = 0
+    for key, width in layout:
+        part = table[:, col:col + width]
+        out[key] = part[:, 0].copy() if width == 1 else part.copy()
+        col += width
+    return out

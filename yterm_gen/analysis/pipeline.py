@@ -53,6 +53,9 @@ class RunInputs:
     log: CardLog
     daq: DaqTable | None
     warnings: list[str] = field(default_factory=list)
+    #: The cueing reference's series (``time_s``, ``s_ref``, ``s_sim``, ...), from the manifest's
+    #: side file; None for a program compiled from poses or lengths.
+    reference: dict[str, FloatArray] | None = None
 
 
 def ticks_per_sample(manifest: dict[str, Any]) -> float:
@@ -96,10 +99,11 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
     """
     if not folder.is_dir():
         raise InputError(f"{folder}: not a run folder (expected manifest.json and card.log in it)")
-    from yterm_gen.manifest import check_manifest
+    from yterm_gen.manifest import check_manifest, reference_series
 
     man = _json(folder / "manifest.json")
     check_manifest(man, folder / "manifest.json", "analysis")
+    reference = reference_series(man, folder, folder / "manifest.json")
     warnings: list[str] = []
     if (folder / "run.json").exists():
         rec = _json(folder / "run.json")
@@ -126,7 +130,7 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
     daq = read_daq(daq_file, **(csv_options or {})) if daq_file is not None else None
     if daq is not None:
         warnings.extend(f"{daq.path.name}: {w}" for w in daq.warnings)
-    return RunInputs(folder, man, log, daq, warnings)
+    return RunInputs(folder, man, log, daq, warnings, reference)
 
 
 @dataclass
@@ -149,10 +153,9 @@ class RunAnalysis:
     unit: str = ""
 
 
-def _grid(man: dict[str, Any], command: Command) -> FloatArray:
-    ref = (man.get("cueing") or {}).get("reference")
-    if ref:
-        return np.asarray(ref["time_s"], dtype=np.float64)
+def _grid(reference: dict[str, FloatArray] | None, command: Command) -> FloatArray:
+    if reference is not None:
+        return reference["time_s"]
     end = command.end_sample * command.sample_period_s
     return np.round(np.arange(int(end / 0.01) + 1) * 0.01, 6)
 
@@ -187,7 +190,7 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
     clock = fit_card_clock(inputs.log, command, axes, ticks_per_sample(man))
     step("actuators and poses")
     act = analyze_actuators(inputs.log, clock, command, platform, axes)
-    grid = _grid(man, command)
+    grid = _grid(inputs.reference, command)
     step("head motion")
     cmd_poses = commanded_poses(command, platform, grid)
     commanded = poses_head_motion(grid, cmd_poses, platform, cutoff_hz, "command")
@@ -217,10 +220,11 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
 
         model = load_vestibular(cue["vestibular_model"])
         unit = model.output_unit
-        s_ref = np.asarray(cue["reference"]["s_ref"], dtype=np.float64)
+        assert inputs.reference is not None
+        s_ref = inputs.reference["s_ref"]
         margins = (float(cue["margins"]["otolith"]), float(cue["margins"]["canal"]))
         gdt = float(grid[1] - grid[0])
-        states["planned"] = np.asarray(cue["reference"]["s_sim"], dtype=np.float64)
+        states["planned"] = inputs.reference["s_sim"]
         for hm in (commanded, kin, imu):
             if hm is not None:
                 states[hm.source] = sensor_states(model, hm.specific_force, hm.angular_rate, gdt)

@@ -46,7 +46,7 @@ from yterm_gen.compiler.plan import (
 from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_fixed
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import ConfigError, InputError, LimitError
-from yterm_gen.manifest import manifest_json
+from yterm_gen.manifest import manifest_json, split_reference
 from yterm_gen.platform import Platform
 from yterm_gen.servo.model import drive_forces, torque_limit
 from yterm_gen.tables import read_table
@@ -113,9 +113,9 @@ def load_setup(opts: CompileOptions) -> tuple[Platform, CardProfile]:
 class Compiled:
     """The outputs of one compilation, in memory until written together.
 
-    ``manifest`` is the manifest file's content as a dict; its long numeric series (the cueing
-    reference) are numpy arrays, which :func:`~yterm_gen.manifest.manifest_json` writes (the
-    file in ``files`` is already written that way).
+    ``manifest`` is the manifest file's content as a dict. The cueing reference's series are not
+    in it but in the side file ``<name>.reference.npy`` of ``files``, which the manifest names
+    with its sha256 (:func:`~yterm_gen.manifest.split_reference`).
     """
 
     name: str
@@ -413,6 +413,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
             "arrays": data_array_names(platform), "count": seg.count})
     if built.feed is not None:
         manifest["contour"]["data"]["feed"] = built.feed.as_dict()
+    side = split_reference(manifest, name)
     header = [f"ytgen {__version__}: {name}.dmc, annotated for review; not for download (comments).",
               f"input {path.name} ({traj.kind}), platform {platform.name}, card {profile.name}",
               f"program sha256 {manifest['program']['sha256']}"]
@@ -424,6 +425,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     }
     if data_csv is not None:
         files[f"{name}.contour.csv"] = data_csv.encode("ascii")
+    if side is not None:
+        files[side[0]] = side[1]
     summary_lines = _summary(path, name, traj, seg, mode, budget, log, opts, platform)
     if strategy == "stream":
         f = built.feed.as_dict()

@@ -63,6 +63,7 @@ def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None
     from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
     from yterm_gen.link.client import CardClient, open_port
     from yterm_gen.link.run import write_run_files
+    from yterm_gen.manifest import side_files
     from yterm_gen.platform import load_platform
     from yterm_gen.resources import default_platform_path
     from yterm_gen.tables import staged_outputs
@@ -91,7 +92,8 @@ def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None
     finally:
         shared_models.pop(key, None)
     with staged_outputs(Path(folder)) as stage:
-        write_run_files(stage, result, compiled.files[f"{compiled.name}.manifest.json"].decode("utf-8"))
+        write_run_files(stage, result, compiled.files[f"{compiled.name}.manifest.json"].decode("utf-8"),
+                        side_files(compiled.manifest, folder, folder, compiled.files))
         if daq:
             write_daq_files(stage, model, platform)
     return dict(result["run"])

@@ -132,13 +132,14 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     text : str
         The program text.
     """
-    from yterm_gen.manifest import check_manifest
+    from yterm_gen.manifest import check_manifest, side_files
 
     try:
         manifest = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: not a readable manifest ({exc})") from None
     check_manifest(manifest, path, "run")
+    side_files(manifest, path.parent, path)  # refused before the card is touched, not after the run
     program = path.parent / Path(manifest["program"]["file"]).name
     try:
         data = program.read_bytes()
@@ -400,11 +401,12 @@ def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture,
         raise FeedLate(str(exc), feeder.result) from None
 
 
-def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) -> None:
+def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
+                    side: dict[str, bytes] | None = None) -> None:
     """Write what ``ytgen run`` keeps of a run into ``folder`` (a staged one, so that all files
     appear or none): ``card.log``, ``arrays.csv`` (recorded arrays, if any), ``feed.csv`` (a
     streamed contour's records: acknowledgement time and margin), ``manifest.json`` (the
-    program's, as compiled) and ``run.json``.
+    program's, as compiled), its side files (the cueing reference) and ``run.json``.
 
     Parameters
     ----------
@@ -414,6 +416,8 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) ->
         :func:`run_program`'s result.
     manifest_text : str
         The program's manifest file, as compiled.
+    side : dict, optional
+        The manifest's side files by name (:func:`~yterm_gen.manifest.side_files`).
     """
     import json
 
@@ -423,6 +427,8 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str) ->
     if result.get("feed.csv") is not None:
         (folder / "feed.csv").write_text(result["feed.csv"])
     (folder / "manifest.json").write_text(manifest_text)
+    for name, data in (side or {}).items():
+        (folder / name).write_bytes(data)
     (folder / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
 
 
