@@ -23,7 +23,7 @@ from yterm_gen.compiler.build import CompileOptions, compile_file
 from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
 from yterm_gen.link.client import CardClient, open_port
-from yterm_gen.link.upload import upload
+from yterm_gen.link.upload import program_lines, upload
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
 sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's cueing.py must not shadow cueing
@@ -41,7 +41,12 @@ def main() -> None:
         client = CardClient(open_port("ytsim://?id=u", baud), timeout=2.0)
         start = model.sample
         upload(client, text)
-        print(f"BENCH upload_combined_{baud}_baud {(model.sample - start) * model.dt:.2f} s")
+        took = (model.sample - start) * model.dt
+        # The line minimum: DL, every program line with its CR and the closing backslash, ten
+        # bits a character (8N1), nothing else.
+        minimum = (3 + sum(len(ln) + 1 for ln in program_lines(text)) + 1) * 10.0 / baud
+        print(f"BENCH upload_combined_{baud}_baud {took:.2f} s")
+        print(f"BENCH upload_combined_{baud}_baud_vs_line_minimum {took / minimum:.2f} x  # the LS listing that verifies every line is the rest")
 
     model = build_model({})
     shared_models["r"] = model
