@@ -381,12 +381,12 @@ class FilterBank:
         Sections of each filter, from :func:`discretize`.
     """
 
-    __slots__ = ("_filters", "_z")
+    __slots__ = ("_filters",)
 
     def __init__(self, sos_list: list[FloatArray]) -> None:
-        self._filters = tuple(tuple((float(r[0]), float(r[1]), float(r[2]), float(r[4]), float(r[5])) for r in sos)
-                              for sos in sos_list)
-        self._z = [0.0] * (2 * sum(len(f) for f in self._filters))
+        # Per section one list: its coefficients and its two states, unpacked in one step.
+        self._filters = [[[float(r[0]), float(r[1]), float(r[2]), float(r[4]), float(r[5]), 0.0, 0.0] for r in sos]
+                         for sos in sos_list]
 
     def step(self, inputs: list[float]) -> list[float]:
         """Advance every filter one sample (transposed direct form II, plain floats).
@@ -401,16 +401,14 @@ class FilterBank:
         outputs : list of float
             One output sample per filter.
         """
-        z = self._z
         out = []
-        i = 0
         for x, sections in zip(inputs, self._filters, strict=True):
-            for b0, b1, b2, a1, a2 in sections:
-                y = b0 * x + z[i]
-                z[i] = b1 * x - a1 * y + z[i + 1]
-                z[i + 1] = b2 * x - a2 * y
+            for sec in sections:
+                b0, b1, b2, a1, a2, z0, z1 = sec
+                y = b0 * x + z0
+                sec[5] = b1 * x - a1 * y + z1
+                sec[6] = b2 * x - a2 * y
                 x = y
-                i += 2
             out.append(x)
         return out
 

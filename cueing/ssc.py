@@ -36,7 +36,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from cueing.filters import FilterBank, discretize, second_order_highpass, second_order_lowpass
+from cueing.filters import discretize, second_order_highpass, second_order_lowpass
 from cueing.motion import VehicleMotion
 from cueing.simulator import (
     CueingRun,
@@ -115,15 +115,12 @@ class SSCParams:
         return SSCParams(**{**asdict(self), "trans_scale": float(value)})
 
 
-def _limited_tilt_rate(rate: float, angle: float, rate_max: float, angle_max: float, dt: float) -> float:
-    """A tilt rate within the rate limit, and no larger than reaches the angle limit this step."""
-    rate = min(max(rate, -rate_max), rate_max)
-    nxt = angle + rate * dt
-    if nxt > angle_max:
-        return (angle_max - angle) / dt
-    if nxt < -angle_max:
-        return (-angle_max - angle) / dt
-    return rate
+def _one_section(sos: FloatArray) -> tuple[float, float, float, float, float]:
+    """``(b0, b1, b2, a1, a2)`` of a filter that is one second-order section."""
+    if sos.shape[0] != 1:
+        raise ValueError(f"expected one second-order section, got {sos.shape[0]}")
+    b0, b1, b2, _, a1, a2 = (float(v) for v in sos[0])
+    return b0, b1, b2, a1, a2
 
 
 def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: SimulatorSetup,
@@ -174,9 +171,12 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
     k3 = [float(params.rot_gain[i] / g_scc[i]) for i in range(3)]
     hp3 = [discretize(second_order_highpass(params.rot_hp_wn_rad_s[i], params.rot_hp_zeta[i]), dt)
            for i in range(3)]
-    # The eight controller filters stepped together: translational high-passes (x, y, z), tilt
-    # low-passes (x, y), rotational high-passes (roll, pitch, yaw), all on the error ref - s.
-    control = FilterBank([*hp1, *lp2, *hp3])
+    # The eight controller filters, each one second-order section by construction: translational
+    # high-passes (x, y, z), tilt low-passes (x, y), rotational high-passes (roll, pitch, yaw), all
+    # on the error ref - s. Stepped inline in the loop below (transposed direct form II, the
+    # arithmetic of FilterBank.step): measured, a FilterBank call for them took 2.7 us a sample,
+    # a third of the loop.
+    (tx, ty, tz, lx_, ly_, rr, rp, ry) = (_one_section(sos) for sos in (*hp1, *lp2, *hp3))
     rw = [float(params.rot_washout_rad_s[i]) for i in range(3)]
     rate_max = float(params.tilt_rate_max_rad_s)
     tilt_max = float(params.tilt_max_rad)
@@ -184,10 +184,8 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
     stepper = SensorStepper(model, dt)
     sref = s_ref.tolist()
 
-    pos_rows: list[tuple[float, float, float]] = []
-    att_rows: list[tuple[float, float, float]] = []
-    acc_rows: list[tuple[float, float, float]] = []
-    tilt_rows: list[tuple[float, float]] = []
+    # Per sample: position, attitude, acceleration (each x, y, z) and the tilt (roll, pitch).
+    rows: list[tuple[float, ...]] = []
     # The loop runs on plain floats, unrolled per axis (measured: 2.4x faster than lists and
     # per-axis loops; the SSC is one sample after another by nature).
     k1x, k1y, k1z = k1
@@ -210,8 +208,18 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         h0 = setup.home_pose[:3] + R_prev @ setup.head_m
         hp_prev = (h0, h0)
     sin, cos = math.sin, math.cos
-    step_sensors, step_control = stepper.step, control.step
-    for k in range(n):
+    step_sensors = stepper.bank.step  # the organs' filters, one call a sample
+    tx0, tx1, tx2, tx3, tx4 = tx
+    ty0, ty1, ty2, ty3, ty4 = ty
+    tz0, tz1, tz2, tz3, tz4 = tz
+    lx0, lx1, lx2, lx3, lx4 = lx_
+    ly0, ly1, ly2, ly3, ly4 = ly_
+    rr0, rr1, rr2, rr3, rr4 = rr
+    rp0, rp1, rp2, rp3, rp4 = rp
+    ry0, ry1, ry2, ry3, ry4 = ry
+    # Their states: two per section.
+    txa = txb = tya = tyb = tza = tzb = lxa = lxb = lya = lyb = rra = rrb = rpa = rpb = rya = ryb = 0.0
+    for k, ref in enumerate(sref):
         roll = t_roll + h_roll
         pitch = t_pitch + h_pitch
         yaw = h_yaw
@@ -258,11 +266,32 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
             bx, by, bz = (float(c) for c in w_b)
             hp_prev = (hp, hp_prev[0])
             R_prev = Ra
-        s = step_sensors(fx, fy, fz, bx, by, bz)
-        ref = sref[k]
-        e0, e1, e2 = ref[0] - s[0], ref[1] - s[1], ref[2] - s[2]
-        y0, y1, y2, lp_x, lp_y, y5, y6, y7 = step_control(
-            [e0, e1, e2, e0, e1, ref[3] - s[3], ref[4] - s[4], ref[5] - s[5]])
+        s = step_sensors([fx, fy, fz - g, bx, by, bz])
+        e0, e1, e2, e3, e4, e5 = ref[0] - s[0], ref[1] - s[1], ref[2] - s[2], ref[3] - s[3], ref[4] - s[4], ref[5] - s[5]
+        y0 = tx0 * e0 + txa
+        txa = tx1 * e0 - tx3 * y0 + txb
+        txb = tx2 * e0 - tx4 * y0
+        y1 = ty0 * e1 + tya
+        tya = ty1 * e1 - ty3 * y1 + tyb
+        tyb = ty2 * e1 - ty4 * y1
+        y2 = tz0 * e2 + tza
+        tza = tz1 * e2 - tz3 * y2 + tzb
+        tzb = tz2 * e2 - tz4 * y2
+        lp_x = lx0 * e0 + lxa
+        lxa = lx1 * e0 - lx3 * lp_x + lxb
+        lxb = lx2 * e0 - lx4 * lp_x
+        lp_y = ly0 * e1 + lya
+        lya = ly1 * e1 - ly3 * lp_y + lyb
+        lyb = ly2 * e1 - ly4 * lp_y
+        y5 = rr0 * e3 + rra
+        rra = rr1 * e3 - rr3 * y5 + rrb
+        rrb = rr2 * e3 - rr4 * y5
+        y6 = rp0 * e4 + rpa
+        rpa = rp1 * e4 - rp3 * y6 + rpb
+        rpb = rp2 * e4 - rp4 * y6
+        y7 = ry0 * e5 + rya
+        rya = ry1 * e5 - ry3 * y7 + ryb
+        ryb = ry2 * e5 - ry4 * y7
 
         a0 = k1x * y0 - kxx * x0 - cxx * v0
         a1 = k1y * y1 - kxy * x1 - cxy * v1
@@ -271,13 +300,17 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         u_x = kp_x * (lp_x + td_x * (lp_x - elp_x) / dt)
         u_y = kp_y * (lp_y + td_y * (lp_y - elp_y) / dt)
         elp_x, elp_y = lp_x, lp_y
-        r_pitch = _limited_tilt_rate(-u_x, t_pitch, rate_max, tilt_max, dt)
-        r_roll = _limited_tilt_rate(u_y, t_roll, rate_max, tilt_max, dt)
+        # Each tilt rate within the rate limit, and no larger than reaches the angle limit.
+        r = min(max(-u_x, -rate_max), rate_max)
+        nxt = t_pitch + r * dt
+        r_pitch = (tilt_max - t_pitch) / dt if nxt > tilt_max else ((-tilt_max - t_pitch) / dt if nxt < -tilt_max else r)
+        r = min(max(u_y, -rate_max), rate_max)
+        nxt = t_roll + r * dt
+        r_roll = (tilt_max - t_roll) / dt if nxt > tilt_max else ((-tilt_max - t_roll) / dt if nxt < -tilt_max else r)
         hr_roll = k3r * y5 - rwr * h_roll
         hr_pitch = k3p * y6 - rwp * h_pitch
         hr_yaw = k3y * y7 - rwy * h_yaw
 
-        acc_rows.append((a0, a1, a2))
         v0 += a0 * dt
         v1 += a1 * dt
         v2 += a2 * dt
@@ -289,14 +322,10 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         h_yaw += hr_yaw * dt
         t_roll += r_roll * dt
         t_pitch += r_pitch * dt
-        pos_rows.append((x0, x1, x2))
-        att_rows.append((t_roll + h_roll, t_pitch + h_pitch, h_yaw))
-        tilt_rows.append((t_roll, t_pitch))
+        rows.append((x0, x1, x2, t_roll + h_roll, t_pitch + h_pitch, h_yaw, a0, a1, a2, t_roll, t_pitch))
 
-    pos = np.array(pos_rows, dtype=np.float64).reshape(n, 3)
-    att = np.array(att_rows, dtype=np.float64).reshape(n, 3)
-    acc = np.array(acc_rows, dtype=np.float64).reshape(n, 3)
-    tilt_out = np.array(tilt_rows, dtype=np.float64).reshape(n, 2)
+    table = np.array(rows, dtype=np.float64).reshape(n, 11)
+    pos, att, acc, tilt_out = (np.ascontiguousarray(table[:, a:b]) for a, b in ((0, 3), (3, 6), (6, 9), (9, 11)))
 
     params_out = {key: (val.tolist() if isinstance(val, np.ndarray) else val) for key, val in asdict(params).items()}
     if plant is None:

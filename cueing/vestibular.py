@@ -224,7 +224,9 @@ class SensorStepper:
     """
 
     def __init__(self, model: VestibularModel, dt_s: float) -> None:
-        self._bank = FilterBank([discretize(h, dt_s) for h in (*model.otolith, *model.canal)])
+        #: The six organ filters (otolith x, y, z, canal x, y, z); ``bank.step`` takes the
+        #: specific force with the resting 1 g removed.
+        self.bank = FilterBank([discretize(h, dt_s) for h in (*model.otolith, *model.canal)])
 
     def step(self, fx: float, fy: float, fz: float, wx: float, wy: float, wz: float) -> list[float]:
         """Advance one sample.
@@ -241,4 +243,4 @@ class SensorStepper:
         s : list of 6 float
             Otolith x, y, z and canal x, y, z responses.
         """
-        return self._bank.step([fx, fy, fz - GRAVITY_M_S2, wx, wy, wz])
+        return self.bank.step([fx, fy, fz - GRAVITY_M_S2, wx, wy, wz])

@@ -135,6 +135,13 @@ def panel_figure(rows: int, row_height_in: float, *, titled: bool = False,
     return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
 
 
+def screen_stride(n: int, width_px: int) -> slice:
+    """Every k-th sample, so that a line across a figure ``width_px`` pixels wide has at most two
+    points a pixel: what a screen shows (a 10-minute run at 100 Hz is 60 000 samples across
+    1 000 pixels). Figures only; the tables and the summary keep every sample."""
+    return slice(None, None, max(1, -(-n // (2 * width_px))))
+
+
 def figure_legend(fig: Figure, handles: Sequence[Any], ncols: int = 5) -> None:
     """One legend above every panel of a figure, in the top margin of :func:`panel_figure`."""
     fig.legend(handles=list(handles), loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.04 / fig.get_figheight()),
@@ -162,6 +169,10 @@ def html_page(title: str, body: str) -> str:
              "text-align:right}th{background:#eee}img{max-width:100%}.warn{color:#a40}")
     return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
             f"<style>{style}</style></head><body>\n<h1>{html.escape(title)}</h1>\n{body}\n</body></html>\n")
+
+
+#: The simulate report's figures: 10 in at 100 dpi.
+WIDTH_PX = 1000
 
 
 def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
@@ -195,8 +206,9 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             fig, axes = panel_figure(len(results), 2.2, titled=True)
             handles: list[Any] = []
             for ax, res in zip(axes, results, strict=True):
-                handles = plot_sensor_states(ax, res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col], margin,
-                                             "simulator (the panel's algorithm)")
+                k = screen_stride(res.run.time_s.size, WIDTH_PX)
+                handles = plot_sensor_states(ax, res.run.time_s[k], res.run.s_ref[k, col], res.run.s_sim[k, col],
+                                             margin, "simulator (the panel's algorithm)")
                 ax.set_ylabel(f"{prefix}_{axis} ({unit})")
                 ax.set_title(f"{res.name}: {organ.lower()} {axis}", fontsize=9)
             figure_legend(fig, handles, ncols=6)
@@ -208,9 +220,10 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
     lines: list[Any] = []
     for i, res in enumerate(results):
         color = f"C{i}"
+        j = screen_stride(res.run.time_s.size, WIDTH_PX)
         for k in range(6):
-            values = res.run.position_m[:, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[:, k - 3])
-            (line,) = panels[k].plot(res.run.time_s, values, color=color, lw=1.1, label=res.name)
+            values = res.run.position_m[j, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[j, k - 3])
+            (line,) = panels[k].plot(res.run.time_s[j], values, color=color, lw=1.1, label=res.name)
         lines.append(line)
     for k, (name, dof_unit) in enumerate((("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"),
                                           ("yaw", "deg"))):

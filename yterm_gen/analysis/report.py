@@ -17,12 +17,13 @@ from yterm_gen.report import (
     indicator_units,
     panel_figure,
     plot_sensor_states,
+    screen_stride,
 )
 from yterm_gen.tables import csv_file
 
 POSE = [("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad")]
 LEGS = range(1, 7)
-DPI = 80  # figures of long runs are drawn from at most 4000 points a line; 80 dpi keeps the page light
+DPI = 80  # 80 dpi keeps the page light; lines are drawn from at most 2 points a pixel
 
 
 def csv_files(res: RunAnalysis) -> dict[str, str]:
@@ -68,15 +69,10 @@ def _fig(rows: int, height: float = 2.0, titled: bool = False) -> tuple[Figure, 
     return panel_figure(rows, height, titled=titled)
 
 
-def _stride(n: int, most: int = 4000) -> slice:
-    """Every k-th sample, so that a plotted line has at most ``most`` points (figures only)."""
-    return slice(None, None, max(1, -(-n // most)))
-
-
 def _figures(res: RunAnalysis) -> list[str]:
     a = res.actuators
     parts = []
-    ka, kg = _stride(a.time_s.size), _stride(res.grid_s.size)
+    ka, kg = screen_stride(a.time_s.size, DPI * 10), screen_stride(res.grid_s.size, DPI * 10)
     fig, axs = _fig(2, 2.6)
     for i in range(6):
         axs[0].plot(a.time_s[ka], a.lengths_m[ka, i] * 1e3, label=f"leg {i + 1}")
