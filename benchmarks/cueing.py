@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 # This file shares its name with the package it measures: keep its folder off the import path.
@@ -38,6 +36,9 @@ from cueing.washout import WashoutParams, washout, washout_motion
 from yterm_gen.cueing_config import load_params, load_vestibular
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path
+
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's names must not shadow the packages
+from timing import best_of
 
 
 class DirectFormIIR:
@@ -97,15 +98,6 @@ def per_sample_washout(motion: VehicleMotion, p: WashoutParams) -> tuple[np.ndar
         pos[i] = pos_s
         att[i] = (tilt[0] + ang_s[0], tilt[1] + ang_s[1], ang_s[2])
     return pos, att
-
-
-def best_of(fn: Callable[[], object], repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:

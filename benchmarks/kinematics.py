@@ -22,14 +22,8 @@ from kinematics.fk import newton_solve
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path
 
-
-def best_of(fn, repeats: int = 5) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's names must not shadow the packages
+from timing import best_of
 
 
 def main() -> None:
