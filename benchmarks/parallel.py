@@ -9,7 +9,9 @@ Prints ``BENCH <name> <value> <unit>`` lines, so that a user can size a cluster:
 * ``simulate_all_speedup_<n>jobs``: ``simulate`` of the combined sequence with every algorithm
   (cwa, ssc, ssc-cascade, mpc, mpc-causal) on n local processes against one [x];
 * ``tune_cueing_speedup_<n>jobs``: ``tune-cueing`` of the SSC, three training motions, one held
-  out, 10 evaluations, n local processes against one [x];
+  out, 20 evaluations, n local processes against one [x] (``tune_cueing_one_motion_...``: one
+  training motion, where the parallelism comes from scoring each search step's candidate points
+  together);
 * ``cores``: the cores this process may use.
 
 The outputs of every parallel run are compared with the serial run's and must be equal.
@@ -46,7 +48,7 @@ def overhead(runner: TaskRunner, label: str) -> None:
     print(f"BENCH parallel_{label}_task_overhead {1e3 * per:.3f} ms")
 
 
-def tune(jobs: int) -> tuple[float, str]:
+def tune(jobs: int, train_names: tuple[str, ...] = ("tm1", "tm2", "braking")) -> tuple[float, str]:
     from cueing.motion import STANDARD_MOTIONS
     from yterm_gen.cueing_tune import tune as run_tune
     from yterm_gen.platform import load_platform
@@ -54,11 +56,11 @@ def tune(jobs: int) -> tuple[float, str]:
 
     plat = load_platform(default_platform_path())
     config = api.simulation_config(cueing_params={"ssc": None})
-    train = [STANDARD_MOTIONS[m]() for m in ("tm1", "tm2", "braking")]
+    train = [STANDARD_MOTIONS[m]() for m in train_names]
     hold = [STANDARD_MOTIONS["lane-change"]()]
     t0 = time.perf_counter()
     with TaskRunner(jobs) as runner:
-        result = run_tune("ssc", train, hold, config, plat, ceiling=0.9, max_evaluations=10, runner=runner)
+        result = run_tune("ssc", train, hold, config, plat, ceiling=0.9, max_evaluations=20, runner=runner)
     return time.perf_counter() - t0, result["file_text"] + json.dumps(result["report"], sort_keys=True)
 
 
@@ -85,9 +87,12 @@ def main() -> None:
             print(f"BENCH parallel_dask_cluster_start {up:.2f} s")
             with TaskRunner(scheduler=lc.scheduler_address) as runner:
                 overhead(runner, "dask")
-    for name, fn in (("simulate_all", simulate_all), ("tune_cueing", tune)):
+    def tune_one(jobs: int) -> tuple[float, str]:
+        return tune(jobs, ("tm1",))
+
+    for name, fn in (("simulate_all", simulate_all), ("tune_cueing", tune), ("tune_cueing_one_motion", tune_one)):
         serial, ref = fn(1)
-        for jobs in sorted({2, cores}):
+        for jobs in sorted({2, cores, 4}):
             t, out = fn(jobs)
             if out != ref:
                 raise SystemExit(f"{name} with {jobs} jobs differs from the serial run")

@@ -60,6 +60,12 @@ def test_tune_cueing_writes_the_same_files_on_one_core_two_and_a_dask_cluster(tm
     assert set(out["serial"]) == {"cwa.toml", "summary.json"}
     assert out["two"] == out["serial"]
     assert out["dask"] == out["serial"]
+    # One training motion on four processes: each search step scores its candidates together.
+    one = ["tune-cueing", "-a", "cwa", "--train", "tm1", "--holdout", "tm2", "--evaluations", "12"]
+    for label, jobs in (("one-serial", "1"), ("one-four", "4")):
+        proc = ytgen(*one, "-o", str(tmp_path / label), "-j", jobs)
+        assert proc.returncode == 0, proc.stderr
+    assert files(tmp_path / "one-four") == files(tmp_path / "one-serial")
 
 
 @pytest.mark.slow
@@ -85,3 +91,37 @@ def test_a_scheduler_that_does_not_answer_is_a_one_line_error(tmp_path: Path) ->
     err = proc.stderr.strip().splitlines()
     assert "Traceback" not in proc.stderr and "no Dask scheduler answers" in err[-1], proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("budget", [3, 6, 7, 17, 60, 200])
+def test_the_batched_nelder_mead_is_scipys_step_for_step(budget: int) -> None:
+    import numpy as np
+    from scipy.optimize import minimize
+
+    from yterm_gen.cueing_tune import nelder_mead
+
+    def rosen(x: np.ndarray) -> float:
+        return float(np.sum(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2))
+
+    def steps(x: np.ndarray) -> float:  # flat steps: ties, as refused runs (all 10) give
+        return float(np.floor(4 * np.abs(x - 0.3)).sum() + 0.01 * np.sum(x ** 2))
+
+    def capped(x: np.ndarray) -> float:
+        return float(min(10.0, 50 * np.sum((x - 0.2) ** 2)))
+
+    for f in (rosen, steps, capped):
+        for n in (2, 5):
+            x0 = np.zeros(n)
+            simplex = np.vstack([x0] + [x0 + 0.4 * np.eye(n)[i] for i in range(n)])
+            ref = minimize(f, x0, method="Nelder-Mead",
+                           options={"maxfev": budget, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
+            asked: list[int] = []
+            for speculate in (False, True):
+                def values(points: list[np.ndarray], f=f, asked=asked) -> list[float]:
+                    asked.append(len(points))
+                    return [f(p) for p in points]
+
+                x, used = nelder_mead(values, simplex, budget, xatol=1e-3, fatol=1e-4, speculate=speculate)
+                assert np.array_equal(x, ref.x) and used == ref.nfev, (f.__name__, n, speculate)
+            if budget >= 60:
+                assert max(asked) >= 4  # speculation asked for a step's points together

@@ -12,8 +12,8 @@ motions the worst one leads (plus a tenth of the mean's change), so that one mot
 cannot buy another's loss.
 
 The search varies a few parameters of the algorithm's file (``TUNABLE``) by multipliers on their
-file values, in log space within [1/R, R] (R = 4 unless given), with Nelder-Mead (scipy): the objective is noisy at
-class boundaries and has no useful gradient. The result is judged on motions held out of the
+file values, in log space within [1/R, R] (R = 4 unless given), with Nelder-Mead (scipy's method,
+:func:`nelder_mead`): the objective is noisy at class boundaries and has no useful gradient. The result is judged on motions held out of the
 training. Every evaluation writes a parameter file and loads it through the same validation as
 ``simulate`` and ``compile``, so what is tuned is what they will read.
 """
@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from cueing.indicators import organ_totals
 from cueing.motion import VehicleMotion
@@ -124,6 +123,117 @@ def score_task(task: ScoreTask) -> tuple[Score | None, dict[str, dict[str, float
     return result, stills.get(motion.name, still or {})
 
 
+class _Budget(Exception):
+    """The evaluation budget is spent (the search stops where it is, as scipy's does)."""
+
+
+def nelder_mead(values: Callable[[list[np.ndarray]], list[float]], simplex: np.ndarray, max_evaluations: int, *,
+                xatol: float, fatol: float, speculate: bool) -> tuple[np.ndarray, int]:
+    """Nelder-Mead from an initial simplex, step for step scipy's (``method="Nelder-Mead"`` with
+    ``initial_simplex``, ``maxfev``, ``xatol``, ``fatol``; no bounds, not adaptive), with the
+    points of a step evaluated together.
+
+    Written here for a measured reason: scipy's evaluates one point at a time, so a search could
+    use only as many cores as it has training motions. Here the first simplex and every point of
+    a shrink are evaluated together (each is used), and with ``speculate`` a step asks at once
+    for every point it might need: the reflection, the expansion and both contractions. Which of
+    them the step uses, and therefore the path, the result and the evaluations counted, are
+    decided from their values exactly as scipy decides (a test compares the two), so a
+    speculative search and a lazy one (each candidate when it is needed) are the same search.
+    Speculation scores four candidates where a lazy step scores one or two: it pays with at least
+    four workers per training motion (measured: on two cores it was 10-15 % slower).
+
+    Parameters
+    ----------
+    values : callable
+        The objective at a list of points, in order.
+    simplex : (n + 1, n) ndarray
+        The first simplex.
+    max_evaluations : int
+        The budget, counted in evaluations the search uses.
+    xatol, fatol : float
+        Stop when the simplex and its values are this close to its best vertex.
+    speculate : bool
+        Evaluate every point a step may need together.
+
+    Returns
+    -------
+    x : (n,) ndarray
+        The best vertex.
+    evaluations : int
+        Evaluations used (scipy's ``nfev``).
+    """
+    rho, chi, psi, sigma = 1.0, 2.0, 0.5, 0.5
+    sim = np.array(simplex, dtype=np.float64)
+    n = sim.shape[1]
+    fsim = np.full(n + 1, np.inf)
+    used = 0
+
+    def take(points: list[np.ndarray]) -> list[float]:
+        """Values of the points the search uses, in order, as far as the budget goes."""
+        nonlocal used
+        room = max(0, max_evaluations - used)
+        out = values(points[:room]) if room else []
+        used += len(out)
+        return list(out)
+
+    first = take(list(sim))
+    fsim[:len(first)] = first
+    for _ in range(2):  # sorted twice, as scipy does: with equal values the order can change
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    while used < max_evaluations:
+        try:
+            if np.max(np.ravel(np.abs(sim[1:] - sim[0]))) <= xatol and np.max(np.abs(fsim[0] - fsim[1:])) <= fatol:
+                break
+            xbar = np.add.reduce(sim[:-1], 0) / n
+            xr = (1 + rho) * xbar - rho * sim[-1]
+            xe = (1 + rho * chi) * xbar - rho * chi * sim[-1]
+            xc = (1 + psi * rho) * xbar - psi * rho * sim[-1]
+            xcc = (1 - psi) * xbar + psi * sim[-1]
+            ahead = values([xr, xe, xc, xcc]) if speculate else None
+
+            def need(k: int, point: np.ndarray, ahead: list[float] | None = ahead) -> float:
+                nonlocal used
+                if used >= max_evaluations:
+                    raise _Budget
+                used += 1
+                return float(ahead[k]) if ahead is not None else float(values([point])[0])
+
+            fxr = need(0, xr)
+            shrink = False
+            if fxr < fsim[0]:
+                fxe = need(1, xe)
+                sim[-1], fsim[-1] = (xe, fxe) if fxe < fxr else (xr, fxr)
+            elif fxr < fsim[-2]:
+                sim[-1], fsim[-1] = xr, fxr
+            elif fxr < fsim[-1]:
+                fxc = need(2, xc)
+                if fxc <= fxr:
+                    sim[-1], fsim[-1] = xc, fxc
+                else:
+                    shrink = True
+            else:
+                fxcc = need(3, xcc)
+                if fxcc < fsim[-1]:
+                    sim[-1], fsim[-1] = xcc, fxcc
+                else:
+                    shrink = True
+            if shrink:  # every point of a shrink is used: always evaluated together
+                points = [sim[0] + sigma * (sim[j] - sim[0]) for j in range(1, n + 1)]
+                shrunk = take(points)
+                for j in range(1, n + 1):
+                    sim[j] = points[j - 1]
+                    if j - 1 >= len(shrunk):
+                        raise _Budget
+                    fsim[j] = shrunk[j - 1]
+        except _Budget:
+            pass
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    return sim[0], used
+
+
 def relative(s: Score | None, base: Score, ceiling: float) -> float:
     """The objective of one run against the untuned run on the same motion (1 = no change)."""
     if s is None:
@@ -178,14 +288,15 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
     # Per motion: the still platform's totals, computed once, by the baseline's tasks.
     stills: dict[str, dict[str, dict[str, float]]] = {}
 
-    def score_all(param: Path | str, motions: list[VehicleMotion]) -> list[Score | None]:
-        tasks = [(algorithm, m, config, platform, param, stills.get(m.name)) for m in motions]
+    def score_all_texts(params: list[Path | str], motions: list[VehicleMotion]) -> list[Score | None]:
+        """Each parameter file on each motion (parameter-major), in one batch of tasks."""
+        tasks = [(algorithm, m, config, platform, param, stills.get(m.name)) for param in params for m in motions]
         out = runner.map(score_task, tasks)
-        for m, (_, still) in zip(motions, out, strict=True):
+        for (_, m, *_rest), (_, still) in zip(tasks, out, strict=True):
             stills.setdefault(m.name, still)
         return [s for s, _ in out]
 
-    base_all = score_all(base_file, train + holdout)
+    base_all = score_all_texts([base_file], train + holdout)
     base_train, base_hold = base_all[:len(train)], base_all[len(train):]
     tell("baseline", 1.0, f"{len(train) + len(holdout)} motions scored with the starting parameters")
     for m, b in zip(train + holdout, base_train + base_hold, strict=True):
@@ -193,34 +304,42 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
             raise InputError(f"{m.name}: the untuned {algorithm} already leaves the platform's limits; "
                              "nothing to tune from")
 
-    def evaluate(x: np.ndarray, motions: list[VehicleMotion]) -> list[Score | None]:
+    def trial_text(x: np.ndarray) -> str:
         mult = {k: math.exp(float(np.clip(v, -bound, bound))) for k, v in zip(keys, x, strict=True)}
-        return score_all(param_file_text(algorithm, base_file, mult, "trial"), motions)
+        return param_file_text(algorithm, base_file, mult, "trial")
+
+    def evaluate_many(points: list[np.ndarray], motions: list[VehicleMotion]) -> list[list[Score | None]]:
+        """Every point on every motion, all in one batch of tasks."""
+        texts = [trial_text(x) for x in points]
+        flat = score_all_texts(texts, motions)
+        return [flat[i * len(motions):(i + 1) * len(motions)] for i in range(len(points))]
 
     done, best_seen = [0], [math.inf]
 
-    def objective(x: np.ndarray) -> float:
-        runs = evaluate(x, train)
-        rel = [relative(s, b, ceiling) for s, b in zip(runs, base_train, strict=True)]
-        # The worst training motion leads (one motion's large gain must not buy another's loss);
-        # a tenth of the mean breaks ties between equally bad worst cases.
-        value = float(max(rel) + 0.1 * (np.mean(rel) - 1.0))
-        done[0] += 1
-        best_seen[0] = min(best_seen[0], value)
+    def objectives(points: list[np.ndarray]) -> list[float]:
+        out = []
+        for runs in evaluate_many(points, train):
+            rel = [relative(s, b, ceiling) for s, b in zip(runs, base_train, strict=True)]
+            # The worst training motion leads (one motion's large gain must not buy another's loss);
+            # a tenth of the mean breaks ties between equally bad worst cases.
+            out.append(float(max(rel) + 0.1 * (np.mean(rel) - 1.0)))
+        done[0] += len(points)
+        best_seen[0] = min(best_seen[0], *out) if out else best_seen[0]
         tell("search", min(done[0] / max_evaluations, 0.999),
              f"evaluation {done[0]}/{max_evaluations}, best objective {best_seen[0]:.3f}")
-        return value
+        return out
 
     x0 = np.zeros(len(keys))
     simplex = np.vstack([x0] + [x0 + 0.4 * np.eye(len(keys))[i] for i in range(len(keys))])
-    opt = minimize(objective, x0, method="Nelder-Mead",
-                   options={"maxfev": max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
-    x = np.clip(opt.x, -bound, bound)
-    best = objective(x)
-    if best >= objective(x0):
+    # With four workers or more per training motion, each step's candidates are scored together.
+    x_opt, nfev = nelder_mead(objectives, simplex, max_evaluations, xatol=1e-3, fatol=1e-4,
+                              speculate=runner.workers() >= 4 * len(train))
+    x = np.clip(x_opt, -bound, bound)
+    best, start = objectives([x, x0])
+    if best >= start:
         x, best = x0, 1.0  # no improvement found: keep the file's values
     tell("search", 1.0, f"{done[0]} evaluations, objective {best:.3f}")
-    tuned_all = evaluate(x, train + holdout)
+    tuned_all = evaluate_many([x], train + holdout)[0]
     tuned_train, tuned_hold = tuned_all[:len(train)], tuned_all[len(train):]
     mult = {k: math.exp(float(v)) for k, v in zip(keys, x, strict=True)}
 
@@ -236,7 +355,7 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
     report = {
         "schema": "ytgen-tune-cueing/1", "algorithm": algorithm, "start_file": base_file.name,
         "vestibular_model": config.model.name, "weights": {"alpha": config.alpha, "beta": config.beta},
-        "stroke_use_ceiling": ceiling, "evaluations": int(opt.nfev), "search_range": search_range,
+        "stroke_use_ceiling": ceiling, "evaluations": int(nfev), "search_range": search_range,
         "multipliers": mult,
         "train": rows(train, base_train, tuned_train), "holdout": rows(holdout, base_hold, tuned_hold),
     }

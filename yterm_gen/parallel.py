@@ -96,6 +96,12 @@ class TaskRunner:
             return f"Dask scheduler {self.scheduler}"
         return "this process" if self.jobs == 1 else f"{self.jobs} local processes"
 
+    def workers(self) -> int:
+        """Tasks that can run at once: the local processes, or the cluster's worker threads."""
+        if self.scheduler:
+            return max(1, sum(self._dask_client().nthreads().values()))
+        return self.jobs
+
     def parallel(self, tasks: int) -> bool:
         """Whether ``tasks`` tasks would leave this process."""
         return bool(self.scheduler) or (self.jobs > 1 and tasks > 1)
