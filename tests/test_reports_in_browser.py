@@ -9,6 +9,7 @@ import base64
 import io
 import re
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -22,11 +23,16 @@ def test_reports_render_in_chromium(tmp_path: Path) -> None:
 
     for name, page in reports(tmp_path / "pages").items():
         html = page.read_text()
-        images = re.findall(r'<img alt="([^"]*)" src="data:image/png;base64,([^"]+)"', html)
+        images = re.findall(r'<img alt="([^"]*)"[^>]* src="data:image/(png|svg\+xml);base64,([^"]+)"', html)
         assert images, name
-        for alt, data in images:
-            figure = Image.open(io.BytesIO(base64.b64decode(data)))
-            assert alt and figure.size[0] >= 600 and figure.size[1] >= 200, (name, alt, figure.size)
+        for alt, kind, data in images:
+            raw = base64.b64decode(data)
+            if kind == "png":
+                size = Image.open(io.BytesIO(raw)).size
+            else:
+                root = ElementTree.fromstring(raw)  # the SVG parses, and says its size
+                size = (int(root.get("width")), int(root.get("height")))
+            assert alt and size[0] >= 600 and size[1] >= 200, (name, alt, size)
         png = screenshot(page, tmp_path / f"{name}.png")
         shot = np.asarray(Image.open(png).convert("L"), dtype=float)
         ink = shot < 200  # anything darker than the page background

@@ -76,7 +76,7 @@ def test_simulate_writes_every_output(simulated: tuple[Path, str]) -> None:
     assert doc["margin_warnings"] and "canal margin" in doc["margin_warnings"][0]
     assert "ssc vs cwa oto x" in text
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 7 and "<table>" in html
+    assert html.count("data:image/svg+xml;base64,") == 7 and "<table>" in html
     poses = pd.read_csv(out / "ssc_pose.csv", comment="#")
     assert list(poses.columns)[:4] == ["time (s)", "x (m)", "y (m)", "z (m)"]
 

@@ -138,7 +138,7 @@ class Simulation:
 
     def write(self, folder: str | Path, report: bool = True) -> list[str]:
         """Write what ``ytgen simulate`` writes into ``folder`` (all files or none); returns their
-        names. ``report=False`` leaves out ``report.html`` (its figures are most of the time)."""
+        names. ``report=False`` leaves out ``report.html``."""
         from yterm_gen.simulate import json_ready, pose_csv, sensors_csv
         from yterm_gen.tables import staged_outputs
 

@@ -1,6 +1,8 @@
-"""Offline HTML reports: matplotlib figures (object API, never pyplot) embedded as PNG.
+"""Offline HTML reports.
 
-PNG metadata is stripped, so identical inputs give identical bytes with the same matplotlib.
+The time-series figures of the simulate and analyze reports are SVG (:mod:`yterm_gen.svgplot`);
+other reports (``ytgen tune``) embed matplotlib figures (object API, never pyplot) as PNG with the
+metadata stripped. Either way identical inputs give identical bytes.
 """
 
 from __future__ import annotations
@@ -10,15 +12,17 @@ import html
 import io
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from cueing.indicators import classify
+from yterm_gen.svgplot import CYCLE, Band, Line, Panel, figure
 from yterm_gen.tables import no_negative_zero
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 FloatArray = NDArray[np.float64]
 
@@ -49,14 +53,17 @@ def img_tag(fig: Figure, alt: str, dpi: int = 100) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
-def plot_sensor_states(ax: Axes, time_s: FloatArray, s_ref: FloatArray, s_sim: FloatArray, margin: float,
-                       label: str) -> list[Any]:
-    """Reference and simulator responses with false and scaled regions shaded.
+#: The sensor-state classes' shading: (class, colour, opacity, legend label).
+CLASS_SHADES = (("false", "#d62728", 0.35, "false cue"), ("scaled", "#ff7f0e", 0.25, "scaled cue"),
+                ("missing", "#9467bd", 0.25, "missing cue"), ("spurious", "#8c564b", 0.35, "spurious cue"))
+
+
+def sensor_state_items(time_s: FloatArray, s_ref: FloatArray, s_sim: FloatArray, margin: float,
+                       label: str) -> list[Line | Band]:
+    """Reference and simulator responses with false, scaled, missing and spurious regions shaded.
 
     Parameters
     ----------
-    ax : Axes
-        Target axes.
     time_s : (n,) ndarray
         Times [s].
     s_ref, s_sim : (n,) ndarray
@@ -68,25 +75,17 @@ def plot_sensor_states(ax: Axes, time_s: FloatArray, s_ref: FloatArray, s_sim: F
 
     Returns
     -------
-    artists : list
-        The lines and shaded regions.
+    items : list
+        The shaded regions, then the two lines (also the legend's entries).
     """
     cls = classify(s_ref, s_sim, margin)
     lo = np.minimum(s_ref, s_sim)
     hi = np.maximum(s_ref, s_sim)
-    out: list[Any] = [
-        ax.fill_between(time_s, lo, hi, where=cls == "false", color="tab:red", alpha=0.35, lw=0, label="false cue"),
-        ax.fill_between(time_s, lo, hi, where=cls == "scaled", color="tab:orange", alpha=0.25, lw=0, label="scaled cue"),
-        ax.fill_between(time_s, lo, hi, where=cls == "missing", color="tab:purple", alpha=0.25, lw=0,
-                        label="missing cue"),
-        ax.fill_between(time_s, lo, hi, where=cls == "spurious", color="tab:brown", alpha=0.35, lw=0,
-                        label="spurious cue"),
-    ]
-    (ref,) = ax.plot(time_s, s_ref, color="black", lw=1.2, label="vehicle (reference)")
-    (sim,) = ax.plot(time_s, s_sim, color="tab:blue", lw=1.0, ls="--", label=label)
-    out += [ref, sim]
-    ax.grid(True, alpha=0.3)
-    return out
+    items: list[Line | Band] = [Band(time_s, lo, hi, cls == c, color, name, alpha)
+                                for c, color, alpha, name in CLASS_SHADES]
+    items += [Line(time_s, s_ref, "black", "vehicle (reference)", 1.3),
+              Line(time_s, s_sim, CYCLE[0], label, 1.1, "5,3")]
+    return items
 
 
 def indicator_units(unit: str) -> tuple[str, str]:
@@ -96,56 +95,11 @@ def indicator_units(unit: str) -> tuple[str, str]:
     return mag, unit
 
 
-#: Margins of a column of panels [in]: room for the legend above, the time label below, the value
-#: labels to the left, and between panels (more when each panel has a title).
-MARGIN_IN = {"top": 0.45, "bottom": 0.55, "left": 0.9, "right": 0.2, "gap": 0.12, "gap_titled": 0.38}
-
-
-def panel_figure(rows: int, row_height_in: float, *, titled: bool = False,
-                 width_in: float = 10.0) -> tuple[Figure, NDArray[Any]]:
-    """A column of panels sharing the time axis, with margins fixed in inches.
-
-    Fixed margins, not matplotlib's constrained layout: measured, the layout was half of every
-    report figure's time (its tick and text extents computed again for each panel). Fixed in
-    inches, they keep every label inside the image at any figure height.
-
-    Parameters
-    ----------
-    rows : int
-        Panels.
-    row_height_in : float
-        Figure height per panel [in].
-    titled : bool
-        Each panel has a title (more room between panels).
-    width_in : float
-        Figure width [in].
-
-    Returns
-    -------
-    fig : Figure
-    axes : (rows,) ndarray of Axes
-    """
-    height = rows * row_height_in
-    m = MARGIN_IN
-    gap = m["gap_titled"] if titled else m["gap"]
-    axes_h = (height - m["top"] - m["bottom"] - gap * (rows - 1)) / rows
-    fig = Figure(figsize=(width_in, height))
-    fig.subplots_adjust(left=m["left"] / width_in, right=1.0 - m["right"] / width_in, bottom=m["bottom"] / height,
-                        top=1.0 - m["top"] / height, hspace=gap / axes_h)
-    return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-
-
 def screen_stride(n: int, width_px: int) -> slice:
     """Every k-th sample, so that a line across a figure ``width_px`` pixels wide has at most two
     points a pixel: what a screen shows (a 10-minute run at 100 Hz is 60 000 samples across
     1 000 pixels). Figures only; the tables and the summary keep every sample."""
     return slice(None, None, max(1, -(-n // (2 * width_px))))
-
-
-def figure_legend(fig: Figure, handles: Sequence[Any], ncols: int = 5) -> None:
-    """One legend above every panel of a figure, in the top margin of :func:`panel_figure`."""
-    fig.legend(handles=list(handles), loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.04 / fig.get_figheight()),
-               ncols=ncols, fontsize=8, frameon=False)
 
 
 def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str = "{:.1f}") -> str:
@@ -203,36 +157,26 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
         parts.append(f"<h2>{organ} sensor-states</h2>")
         for k, axis in enumerate("xyz"):
             col = (0 if prefix == "oto" else 3) + k
-            fig, axes = panel_figure(len(results), 2.2, titled=True)
-            handles: list[Any] = []
-            for ax, res in zip(axes, results, strict=True):
-                k = screen_stride(res.run.time_s.size, WIDTH_PX)
-                handles = plot_sensor_states(ax, res.run.time_s[k], res.run.s_ref[k, col], res.run.s_sim[k, col],
-                                             margin, "simulator (the panel's algorithm)")
-                ax.set_ylabel(f"{prefix}_{axis} ({unit})")
-                ax.set_title(f"{res.name}: {organ.lower()} {axis}", fontsize=9)
-            figure_legend(fig, handles, ncols=6)
-            axes[-1].set_xlabel("time (s)")
-            parts.append(img_tag(fig, f"{organ} {axis}"))
+            panels = []
+            for res in results:
+                j = screen_stride(res.run.time_s.size, WIDTH_PX)
+                items = sensor_state_items(res.run.time_s[j], res.run.s_ref[j, col], res.run.s_sim[j, col], margin,
+                                           "simulator (the panel's algorithm)")
+                panels.append(Panel(items, f"{prefix}_{axis} ({unit})", f"{res.name}: {organ.lower()} {axis}"))
+            parts.append(figure(panels, xlabel="time (s)", legend=panels[0].items, alt=f"{organ} {axis}",
+                                width_px=WIDTH_PX, panel_px=150, titled=True))
     parts.append("<h2>Platform trajectory</h2>")
     # One panel per degree of freedom, one line per algorithm (the colours name the algorithms).
-    fig, panels = panel_figure(6, 8 / 6)
-    lines: list[Any] = []
+    dofs = (("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"), ("yaw", "deg"))
+    traj = [Panel([], f"{name} ({dof_unit})") for name, dof_unit in dofs]
     for i, res in enumerate(results):
-        color = f"C{i}"
         j = screen_stride(res.run.time_s.size, WIDTH_PX)
         for k in range(6):
             values = res.run.position_m[j, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[j, k - 3])
-            (line,) = panels[k].plot(res.run.time_s[j], values, color=color, lw=1.1, label=res.name)
-        lines.append(line)
-    for k, (name, dof_unit) in enumerate((("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"),
-                                          ("yaw", "deg"))):
-        panels[k].set_ylabel(f"{name} ({dof_unit})")
-        panels[k].grid(True, alpha=0.3)
-    panels[-1].set_xlabel("time (s)")
-    figure_legend(fig, lines, ncols=len(lines))
+            traj[k].items.append(Line(res.run.time_s[j], values, CYCLE[i % len(CYCLE)], res.name, 1.2))
     parts.append("<p>Position of the rotation centre and attitude of the top platform, from home.</p>")
-    parts.append(img_tag(fig, "platform trajectory"))
+    parts.append(figure(traj, xlabel="time (s)", legend=traj[0].items, alt="platform trajectory", width_px=WIDTH_PX,
+                        panel_px=95))
 
     parts.append("<h2>Indicators</h2>")
     rows = []

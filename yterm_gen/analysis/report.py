@@ -6,24 +6,14 @@ import html
 from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from yterm_gen.analysis.pipeline import CHANNELS, RunAnalysis
-from yterm_gen.report import (
-    figure_legend,
-    html_page,
-    html_table,
-    img_tag,
-    indicator_units,
-    panel_figure,
-    plot_sensor_states,
-    screen_stride,
-)
+from yterm_gen.report import html_page, html_table, indicator_units, screen_stride, sensor_state_items
+from yterm_gen.svgplot import CYCLE, Line, Panel, figure
 from yterm_gen.tables import csv_file
 
 POSE = [("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad")]
 LEGS = range(1, 7)
-DPI = 80  # 80 dpi keeps the page light; lines are drawn from at most 2 points a pixel
 
 
 def csv_files(res: RunAnalysis) -> dict[str, str]:
@@ -65,60 +55,54 @@ def csv_files(res: RunAnalysis) -> dict[str, str]:
     return out
 
 
-def _fig(rows: int, height: float = 2.0, titled: bool = False) -> tuple[Figure, Any]:
-    return panel_figure(rows, height, titled=titled)
+#: Figure width [px]; lines are drawn from at most two points a pixel.
+WIDTH_PX = 1000
 
 
 def _figures(res: RunAnalysis) -> list[str]:
     a = res.actuators
     parts = []
-    ka, kg = screen_stride(a.time_s.size, DPI * 10), screen_stride(res.grid_s.size, DPI * 10)
-    fig, axs = _fig(2, 2.6)
+    ka, kg = screen_stride(a.time_s.size, WIDTH_PX), screen_stride(res.grid_s.size, WIDTH_PX)
+    legs = [Panel([], "length [mm]"), Panel([], "following error [mm]")]
     for i in range(6):
-        axs[0].plot(a.time_s[ka], a.lengths_m[ka, i] * 1e3, label=f"leg {i + 1}")
-        axs[1].plot(a.time_s[ka], a.following_error_m[ka, i] * 1e3, label=f"leg {i + 1}")
-    axs[0].set_ylabel("length [mm]")
-    axs[1].set_ylabel("following error [mm]")
-    axs[1].set_xlabel("time [s]")
-    figure_legend(fig, axs[0].get_lines(), ncols=6)
-    parts.append("<h3>Actuators (thesis Figures 2.7, 2.8)</h3>" + img_tag(fig, "leg lengths and following errors", DPI))
-    fig, axs = _fig(6, 1.5)
+        legs[0].items.append(Line(a.time_s[ka], a.lengths_m[ka, i] * 1e3, CYCLE[i], f"leg {i + 1}"))
+        legs[1].items.append(Line(a.time_s[ka], a.following_error_m[ka, i] * 1e3, CYCLE[i], f"leg {i + 1}"))
+    parts.append("<h3>Actuators (thesis Figures 2.7, 2.8)</h3>"
+                 + figure(legs, xlabel="time [s]", legend=legs[0].items, alt="leg lengths and following errors",
+                          panel_px=190))
+    pose = []
     for k, (n, u) in enumerate(POSE):
         scale, unit = (1e3, "mm") if u == "m" else (np.degrees(1.0), "deg")
-        axs[k].plot(a.time_s[ka], a.commanded_poses[ka, k] * scale, "k--", lw=1, label="commanded")
-        axs[k].plot(a.time_s[ka], a.measured_poses[ka, k] * scale, lw=1, label="measured")
-        axs[k].set_ylabel(f"{n} [{unit}]")
-    figure_legend(fig, axs[0].get_lines(), ncols=2)
-    axs[-1].set_xlabel("time [s]")
-    parts.append("<h3>Pose (thesis Figures 2.9, 2.10)</h3>" + img_tag(fig, "commanded and measured pose", DPI))
-    fig, axs = _fig(6, 1.5)
+        pose.append(Panel([Line(a.time_s[ka], a.commanded_poses[ka, k] * scale, "black", "commanded", 1.0, "5,3"),
+                           Line(a.time_s[ka], a.measured_poses[ka, k] * scale, CYCLE[0], "measured", 1.0)],
+                          f"{n} [{unit}]"))
+    parts.append("<h3>Pose (thesis Figures 2.9, 2.10)</h3>"
+                 + figure(pose, xlabel="time [s]", legend=pose[0].items, alt="commanded and measured pose",
+                          panel_px=95))
+    head = []
     for k in range(6):
-        for hm, style in ((res.commanded, "k--"), (res.kinematic, "-"), (res.imu, "-")):
-            if hm is None:
-                continue
+        lines = []
+        for c, hm in enumerate(h for h in (res.commanded, res.kinematic, res.imu) if h is not None):
             v = hm.specific_force[kg, k] if k < 3 else np.degrees(hm.angular_rate[kg, k - 3])
-            axs[k].plot(res.grid_s[kg], v, style, lw=1, label=hm.source)
-        axs[k].set_ylabel(f"f_{'xyz'[k]} [m/s2]" if k < 3 else f"w_{'xyz'[k - 3]} [deg/s]")
-    figure_legend(fig, axs[0].get_lines(), ncols=3)
-    axs[-1].set_xlabel("time [s]")
+            lines.append(Line(res.grid_s[kg], v, "black" if c == 0 else CYCLE[c - 1], hm.source, 1.0,
+                              "5,3" if c == 0 else ""))
+        head.append(Panel(lines, f"f_{'xyz'[k]} [m/s2]" if k < 3 else f"w_{'xyz'[k - 3]} [deg/s]"))
     parts.append("<h3>Motion at the head (thesis Figures 2.11, 2.12)</h3>"
-                 + img_tag(fig, "specific force and angular rate at the head", DPI))
+                 + figure(head, xlabel="time [s]", legend=head[0].items,
+                          alt="specific force and angular rate at the head", panel_px=95))
     if res.s_ref is not None and res.margins is not None:
         source = "imu" if "imu" in res.states else "kinematics"
         unit = res.unit
-        fig, axs = _fig(6, 1.5, titled=True)
-        handles: list[Any] = []
+        states = []
         for k, ch in enumerate(CHANNELS):
-            handles = plot_sensor_states(axs[k], res.grid_s[kg], res.s_ref[kg, k], res.states[source][kg, k],
-                                         res.margins[0] if k < 3 else res.margins[1], f"platform ({source})")
+            margin = res.margins[0] if k < 3 else res.margins[1]
             organ = "otolith" if k < 3 else "canal"
-            axs[k].set_ylabel(f"{ch} [{unit}]")
-            axs[k].set_title(f"{organ} {ch[-1]} (margin {res.margins[0] if k < 3 else res.margins[1]:g} {unit})",
-                             fontsize=8, loc="left")
-        figure_legend(fig, handles, ncols=6)
-        axs[-1].set_xlabel("time [s]")
+            states.append(Panel(sensor_state_items(res.grid_s[kg], res.s_ref[kg, k], res.states[source][kg, k], margin,
+                                                   f"platform ({source})"),
+                                f"{ch} [{unit}]", f"{organ} {ch[-1]} (margin {margin:g} {unit})"))
         parts.append(f"<h3>Sensor-states ({source}-based) against the reference vehicle</h3>"
-                     + img_tag(fig, "sensor-states", DPI))
+                     + figure(states, xlabel="time [s]", legend=states[0].items, alt="sensor-states", panel_px=95,
+                              titled=True))
     return parts
 
 

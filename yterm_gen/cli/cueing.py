@@ -112,7 +112,7 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
               help="Also score every algorithm with this vestibular model (repeatable): cross-model "
                    "evaluation, in summary.json under cross_model and in the report.")
 @_servo_option
-@click.option("--no-report", is_flag=True, help="Leave out OUT/report.html (its figures take most of the time).")
+@click.option("--no-report", is_flag=True, help="Leave out OUT/report.html.")
 @_parallel_options
 def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platform_path: Path | None, model: str,
              margins: str, rate: float, stroke_use: float | None, head_offset: tuple[float, float, float],
