@@ -119,8 +119,9 @@ def rate_limited_tilt(target_rad: FloatArray, dt_s: float, rate_max: float, acce
     dv = accel_max * dt_s
     # Where the limiter sits on the target with the target's own rate, it stays there for as
     # long as the target's next step needs no more rate, stopping distance or acceleration than
-    # the limits give: those stretches (most of any motion) are copied, not stepped (measured:
-    # the per-sample loop was half of a washout's time). The test is on the target alone.
+    # the limits give: those stretches (a third of the combined sequence, all of a rest) are
+    # copied, not stepped (measured: the per-sample loop was half of a washout's time). The test
+    # is on the target alone.
     step = np.diff(goal, prepend=0.0)
     follow = np.abs(step) <= rate_max * dt_s
     if accel_max > 0:
