@@ -13,9 +13,10 @@ cannot buy another's loss.
 
 The search varies a few parameters of the algorithm's file (``TUNABLE``) by multipliers on their
 file values, in log space within [1/R, R] (R = 4 unless given), with Nelder-Mead (scipy's method,
-:func:`nelder_mead`): the objective is noisy at class boundaries and has no useful gradient. The result is judged on motions held out of the
-training. Every evaluation writes a parameter file and loads it through the same validation as
-``simulate`` and ``compile``, so what is tuned is what they will read.
+:func:`nelder_mead`): the objective is noisy at class boundaries and has no useful gradient. The
+result is judged on motions held out of the training. Every evaluation writes a parameter file
+and loads it through the same validation as ``simulate`` and ``compile``, so what is tuned is
+what they will read.
 """
 
 from __future__ import annotations
