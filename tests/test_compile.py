@@ -425,3 +425,17 @@ def test_a_trajectory_moving_at_its_edges_gets_a_lead_in_and_run_out(tmp_path: P
     # torque: refused, naming the check, leg and time, instead of compiled to jolt.
     code, text = run("compile", str(_heave_file(tmp_path / "fast.csv", 0.45)), "-o", str(tmp_path / "f"))
     assert code == 3 and "leg" in text and "t = " in text and not (tmp_path / "f").exists()
+
+
+def test_compile_report_writes_the_cueing_report_as_a_process(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    pages = []
+    for out in ("a", "b"):
+        proc = subprocess.run([sys.executable, "-m", "yterm_gen", "compile", "tm1", "--report", "-o", str(tmp_path / out)],
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        pages.append((tmp_path / out / "tm1.report.html").read_text())
+    assert pages[0] == pages[1]  # byte-identical for the same input
+    assert pages[0].count("data:image/svg+xml;base64,") == 7 and "<table>" in pages[0]
