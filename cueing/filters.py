@@ -2,8 +2,8 @@
 
 A transfer function is held as zeros, poles and gain in s (:class:`ZPK`). Discretisation uses
 the bilinear transform (optionally prewarped) into second-order sections. Filtering is causal,
-forward in time only; the stepping form (:class:`SosState`) advances one sample at a time for
-closed loops written in plain Python. This module does not use scipy.signal (whose import alone
+forward in time only; the stepping form (:class:`FilterBank`) advances filters one sample at a
+time for closed loops written in plain Python. This module does not use scipy.signal (whose import alone
 takes most of a compile's time); the tests check it against scipy.
 """
 
@@ -325,47 +325,6 @@ def sosfilt_causal(sos: FloatArray, x: FloatArray) -> FloatArray:
     for sec in sos:
         cols = _section_filter(sec, cols)
     return np.ascontiguousarray(cols).reshape(x.shape)
-
-
-class SosState:
-    """One discrete filter stepped sample by sample (transposed direct form II, plain floats).
-
-    Parameters
-    ----------
-    sos : (k, 6) ndarray
-        Sections from :func:`discretize`.
-    """
-
-    __slots__ = ("_coef", "_z")
-
-    def __init__(self, sos: FloatArray) -> None:
-        self._coef = [tuple(float(c) for c in (row[0], row[1], row[2], row[4], row[5])) for row in sos]
-        self._z = [[0.0, 0.0] for _ in self._coef]
-
-    def step(self, x: float) -> float:
-        """Advance one sample.
-
-        Parameters
-        ----------
-        x : float
-            Input sample.
-
-        Returns
-        -------
-        y : float
-            Output sample.
-        """
-        for (b0, b1, b2, a1, a2), z in zip(self._coef, self._z, strict=True):
-            y = b0 * x + z[0]
-            z[0] = b1 * x - a1 * y + z[1]
-            z[1] = b2 * x - a2 * y
-            x = y
-        return x
-
-    def reset(self) -> None:
-        """Zero the state."""
-        for z in self._z:
-            z[0] = z[1] = 0.0
 
 
 class FilterBank:

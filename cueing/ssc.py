@@ -45,7 +45,7 @@ from cueing.simulator import (
     pose_head_motion,
     simulator_sensor_states,
 )
-from cueing.vestibular import GRAVITY_M_S2, SensorStepper, VestibularModel, sensor_states
+from cueing.vestibular import GRAVITY_M_S2, VestibularModel, organ_filters, sensor_states
 from kinematics import rpy_to_matrix
 
 FloatArray = NDArray[np.float64]
@@ -181,7 +181,6 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
     rate_max = float(params.tilt_rate_max_rad_s)
     tilt_max = float(params.tilt_max_rad)
     lx, ly, lz = (float(v) for v in setup.lever_m)
-    stepper = SensorStepper(model, dt)
     sref = s_ref.tolist()
 
     # Per sample: position, attitude, acceleration (each x, y, z) and the tilt (roll, pitch).
@@ -208,7 +207,7 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
         h0 = setup.home_pose[:3] + R_prev @ setup.head_m
         hp_prev = (h0, h0)
     sin, cos = math.sin, math.cos
-    step_sensors = stepper.bank.step  # the organs' filters, one call a sample
+    step_sensors = organ_filters(model, dt).step  # the six organs, one call a sample
     tx0, tx1, tx2, tx3, tx4 = tx
     ty0, ty1, ty2, ty3, ty4 = ty
     tz0, tz1, tz2, tz3, tz4 = tz

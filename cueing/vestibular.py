@@ -212,8 +212,8 @@ def sensor_states(model: VestibularModel, specific_force: FloatArray, angular_ra
     return out
 
 
-class SensorStepper:
-    """The six organ filters advanced one sample at a time (for closed loops).
+def organ_filters(model: VestibularModel, dt_s: float) -> FilterBank:
+    """The six organ filters stepped together, one sample a call (for closed loops).
 
     Parameters
     ----------
@@ -221,26 +221,12 @@ class SensorStepper:
         Organ models.
     dt_s : float
         Sample period [s].
+
+    Returns
+    -------
+    bank : FilterBank
+        Otolith x, y, z and canal x, y, z; ``bank.step`` takes the head specific force with the
+        resting 1 g removed (``REST_SPECIFIC_FORCE``) and the head angular velocity [rad/s], and
+        returns the six responses.
     """
-
-    def __init__(self, model: VestibularModel, dt_s: float) -> None:
-        #: The six organ filters (otolith x, y, z, canal x, y, z); ``bank.step`` takes the
-        #: specific force with the resting 1 g removed.
-        self.bank = FilterBank([discretize(h, dt_s) for h in (*model.otolith, *model.canal)])
-
-    def step(self, fx: float, fy: float, fz: float, wx: float, wy: float, wz: float) -> list[float]:
-        """Advance one sample.
-
-        Parameters
-        ----------
-        fx, fy, fz : float
-            Head specific force [m/s^2] including gravity (the resting 1 g is removed here).
-        wx, wy, wz : float
-            Head angular velocity [rad/s].
-
-        Returns
-        -------
-        s : list of 6 float
-            Otolith x, y, z and canal x, y, z responses.
-        """
-        return self.bank.step([fx, fy, fz - GRAVITY_M_S2, wx, wy, wz])
+    return FilterBank([discretize(h, dt_s) for h in (*model.otolith, *model.canal)])

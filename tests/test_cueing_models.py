@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from cueing.filters import SosState, discretize, second_order_highpass, sos_freqresp, sosfilt_causal
+from cueing.filters import FilterBank, discretize, second_order_highpass, sos_freqresp, sosfilt_causal
 from cueing.indicators import channel_scores, classify, comparison_percent
 from cueing.motion import VehicleMotion, combined_sequence, thesis_motion_1, thesis_motion_2, transfer_to_head
 from cueing.simulator import head_motion
@@ -65,10 +65,10 @@ def test_filters_are_causal_and_stepping_matches_sosfilt() -> None:
     y = sosfilt_causal(sos, x)
     assert np.all(y[:200] == 0.0)
     assert abs(y[200]) > 0
-    st = SosState(sos)
+    st = FilterBank([sos])
     rng = np.random.default_rng(0)
     u = rng.normal(size=500)
-    np.testing.assert_allclose([st.step(v) for v in u], signal.sosfilt(sos, u), atol=1e-12)
+    np.testing.assert_allclose([st.step([v])[0] for v in u], signal.sosfilt(sos, u), atol=1e-12)
 
 
 def test_static_roll_presents_lateral_specific_force() -> None:
