@@ -89,13 +89,6 @@ class TaskRunner:
             self._client.close()
             self._client = None
 
-    @property
-    def description(self) -> str:
-        """Where the tasks run, for messages and reports."""
-        if self.scheduler:
-            return f"Dask scheduler {self.scheduler}"
-        return "this process" if self.jobs == 1 else f"{self.jobs} local processes"
-
     def workers(self) -> int:
         """Tasks that can run at once: the local processes, or the cluster's worker threads."""
         if self.scheduler:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cueing.indicators import classify
-from yterm_gen.svgplot import CYCLE, Band, Line, Panel, figure
+from yterm_gen.svgplot import CYCLE, Band, Line, Panel, figure, screen_stride
 from yterm_gen.tables import no_negative_zero
 
 if TYPE_CHECKING:
@@ -95,13 +95,6 @@ def indicator_units(unit: str) -> tuple[str, str]:
     return mag, unit
 
 
-def screen_stride(n: int, width_px: int) -> slice:
-    """Every k-th sample, so that a line across a figure ``width_px`` pixels wide has at most two
-    points a pixel: what a screen shows (a 10-minute run at 100 Hz is 60 000 samples across
-    1 000 pixels). Figures only; the tables and the summary keep every sample."""
-    return slice(None, None, max(1, -(-n // (2 * width_px))))
-
-
 def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str = "{:.1f}") -> str:
     """A plain HTML table; floats formatted with ``fmt``."""
     def cell(v: Any) -> str:
@@ -123,10 +116,6 @@ def html_page(title: str, body: str) -> str:
              "text-align:right}th{background:#eee}img{max-width:100%}.warn{color:#a40}")
     return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
             f"<style>{style}</style></head><body>\n<h1>{html.escape(title)}</h1>\n{body}\n</body></html>\n")
-
-
-#: The simulate report's figures: 10 in at 100 dpi.
-WIDTH_PX = 1000
 
 
 def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
@@ -159,24 +148,23 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             col = (0 if prefix == "oto" else 3) + k
             panels = []
             for res in results:
-                j = screen_stride(res.run.time_s.size, WIDTH_PX)
+                j = screen_stride(res.run.time_s.size)
                 items = sensor_state_items(res.run.time_s[j], res.run.s_ref[j, col], res.run.s_sim[j, col], margin,
                                            "simulator (the panel's algorithm)")
                 panels.append(Panel(items, f"{prefix}_{axis} ({unit})", f"{res.name}: {organ.lower()} {axis}"))
             parts.append(figure(panels, xlabel="time (s)", legend=panels[0].items, alt=f"{organ} {axis}",
-                                width_px=WIDTH_PX, panel_px=150, titled=True))
+                                panel_px=150, titled=True))
     parts.append("<h2>Platform trajectory</h2>")
     # One panel per degree of freedom, one line per algorithm (the colours name the algorithms).
     dofs = (("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"), ("yaw", "deg"))
     traj = [Panel([], f"{name} ({dof_unit})") for name, dof_unit in dofs]
     for i, res in enumerate(results):
-        j = screen_stride(res.run.time_s.size, WIDTH_PX)
+        j = screen_stride(res.run.time_s.size)
         for k in range(6):
             values = res.run.position_m[j, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[j, k - 3])
             traj[k].items.append(Line(res.run.time_s[j], values, CYCLE[i % len(CYCLE)], res.name, 1.2))
     parts.append("<p>Position of the rotation centre and attitude of the top platform, from home.</p>")
-    parts.append(figure(traj, xlabel="time (s)", legend=traj[0].items, alt="platform trajectory", width_px=WIDTH_PX,
-                        panel_px=95))
+    parts.append(figure(traj, xlabel="time (s)", legend=traj[0].items, alt="platform trajectory", panel_px=95))
 
     parts.append("<h2>Indicators</h2>")
     rows = []

@@ -22,6 +22,15 @@ FloatArray = NDArray[np.float64]
 CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
          "#bcbd22", "#17becf")
 FONT = "DejaVu Sans, Arial, sans-serif"
+#: The reports' figure width [px].
+WIDTH_PX = 1000
+
+
+def screen_stride(n: int, width_px: int = WIDTH_PX) -> slice:
+    """Every k-th sample, so that a line across a figure ``width_px`` pixels wide has at most two
+    points a pixel: what a screen shows (a 10-minute run at 100 Hz is 60 000 samples across
+    1 000 pixels). Figures only; the tables and the summary keep every sample."""
+    return slice(None, None, max(1, -(-n // (2 * width_px))))
 
 
 @dataclass
@@ -97,7 +106,7 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 
 def figure(panels: Sequence[Panel], *, xlabel: str, legend: Sequence[Line | Band], alt: str,
-           width_px: int = 1000, panel_px: int = 150, titled: bool = False) -> str:
+           width_px: int = WIDTH_PX, panel_px: int = 150, titled: bool = False) -> str:
     """A column of panels sharing the x axis, as an ``<img>`` holding the SVG (data URI).
 
     Parameters

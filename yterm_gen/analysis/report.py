@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from yterm_gen.analysis.pipeline import CHANNELS, RunAnalysis
-from yterm_gen.report import html_page, html_table, indicator_units, screen_stride, sensor_state_items
-from yterm_gen.svgplot import CYCLE, Line, Panel, figure
+from yterm_gen.report import html_page, html_table, indicator_units, sensor_state_items
+from yterm_gen.svgplot import CYCLE, Line, Panel, figure, screen_stride
 from yterm_gen.tables import csv_file
 
 POSE = [("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad")]
@@ -55,14 +55,10 @@ def csv_files(res: RunAnalysis) -> dict[str, str]:
     return out
 
 
-#: Figure width [px]; lines are drawn from at most two points a pixel.
-WIDTH_PX = 1000
-
-
 def _figures(res: RunAnalysis) -> list[str]:
     a = res.actuators
     parts = []
-    ka, kg = screen_stride(a.time_s.size, WIDTH_PX), screen_stride(res.grid_s.size, WIDTH_PX)
+    ka, kg = screen_stride(a.time_s.size), screen_stride(res.grid_s.size)
     legs = [Panel([], "length [mm]"), Panel([], "following error [mm]")]
     for i in range(6):
         legs[0].items.append(Line(a.time_s[ka], a.lengths_m[ka, i] * 1e3, CYCLE[i], f"leg {i + 1}"))
