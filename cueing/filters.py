@@ -9,6 +9,7 @@ takes most of a compile's time); the tests check it against scipy.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -334,42 +335,45 @@ class FilterBank:
     pays one call per sample instead of one per filter (measured: the Sensor-State Controller's
     14 filter calls a sample were most of its time).
 
+    ``step`` is generated for the bank's sections as straight-line code, the coefficients as
+    literals (``repr`` of a float reads back to the same float, so the arithmetic is that of a
+    loop over the sections, to the bit). The reason was measured: looping over the sections and
+    unpacking each one's coefficients took 1.8 us a sample for the six vestibular organs (nine
+    sections), the straight-line step 0.85 us, which took the Sensor-State Controller from
+    1 400x to 1 650x real time. The source is built from numbers only, never from text given by
+    a user.
+
     Parameters
     ----------
     sos_list : sequence of (k, 6) ndarray
-        Sections of each filter, from :func:`discretize`.
+        Sections of each filter, from :func:`discretize`; finite coefficients.
     """
 
-    __slots__ = ("_filters",)
+    __slots__ = ("_state", "step")
 
     def __init__(self, sos_list: list[FloatArray]) -> None:
-        # Per section one list: its coefficients and its two states, unpacked in one step.
-        self._filters = [[[float(r[0]), float(r[1]), float(r[2]), float(r[4]), float(r[5]), 0.0, 0.0] for r in sos]
-                         for sos in sos_list]
-
-    def step(self, inputs: list[float]) -> list[float]:
-        """Advance every filter one sample (transposed direct form II, plain floats).
-
-        Parameters
-        ----------
-        inputs : list of float
-            One input sample per filter, in the order given.
-
-        Returns
-        -------
-        outputs : list of float
-            One output sample per filter.
-        """
-        out = []
-        for x, sections in zip(inputs, self._filters, strict=True):
-            for sec in sections:
-                b0, b1, b2, a1, a2, z0, z1 = sec
-                y = b0 * x + z0
-                sec[5] = b1 * x - a1 * y + z1
-                sec[6] = b2 * x - a2 * y
-                x = y
-            out.append(x)
-        return out
+        coeffs = [[tuple(float(r[i]) for i in (0, 1, 2, 4, 5)) for r in sos] for sos in sos_list]
+        if not all(math.isfinite(c) for f in coeffs for sec in f for c in sec):
+            raise ValueError("filter coefficients must be finite")
+        n_sections = sum(len(f) for f in coeffs)
+        self._state = [0.0] * (2 * n_sections)
+        names = [f"x{i}" for i in range(len(coeffs))]
+        lines = [f"def step(inputs, z=z):\n    {', '.join(names)}{',' if len(names) == 1 else ''} = inputs"]
+        j = 0
+        for x, sections in zip(names, coeffs, strict=True):
+            for b0, b1, b2, a1, a2 in sections:
+                # Transposed direct form II; z[j] and z[j + 1] are the section's two states.
+                lines.append(f"    y = {b0!r} * {x} + z[{j}]")
+                lines.append(f"    z[{j}] = {b1!r} * {x} - {a1!r} * y + z[{j + 1}]")
+                lines.append(f"    z[{j + 1}] = {b2!r} * {x} - {a2!r} * y")
+                lines.append(f"    {x} = y")
+                j += 2
+        lines.append(f"    return [{', '.join(names)}]")
+        scope: dict[str, object] = {"z": self._state}
+        exec(compile("\n".join(lines), "<FilterBank.step>", "exec"), scope)  # noqa: S102
+        self.step = scope["step"]
+        """Advance every filter one sample: ``step(inputs) -> outputs``, one float per filter each,
+        in the order given (transposed direct form II)."""
 
 
 def butterworth_lowpass(order: int, cutoff_rad_s: float) -> ZPK:

@@ -71,6 +71,20 @@ def test_filters_are_causal_and_stepping_matches_sosfilt() -> None:
     np.testing.assert_allclose([st.step([v])[0] for v in u], signal.sosfilt(sos, u), atol=1e-12)
 
 
+def test_filter_bank_steps_filters_of_any_size_each_on_its_own_input() -> None:
+    # One and two sections, side by side: each output is its own filter of its own input.
+    bank_sos = [discretize(second_order_highpass(2.0, 0.7), 0.01), discretize(YM, 0.01),
+                np.vstack([discretize(YM, 0.01), discretize(second_order_highpass(5.0, 1.0), 0.01)])]
+    assert [s.shape[0] for s in bank_sos] == [1, 1, 2]
+    bank = FilterBank(bank_sos)
+    u = np.random.default_rng(1).normal(size=(300, 3))
+    out = np.array([bank.step(list(row)) for row in u])
+    for i, sos in enumerate(bank_sos):
+        np.testing.assert_allclose(out[:, i], signal.sosfilt(sos, u[:, i]), atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        FilterBank([np.array([[np.nan, 0.0, 0.0, 1.0, 0.0, 0.0]])])
+
+
 def test_static_roll_presents_lateral_specific_force() -> None:
     t = np.arange(0.0, 1.0, 0.01)
     att = np.tile([np.radians(10.0), 0.0, 0.0], (t.size, 1))
