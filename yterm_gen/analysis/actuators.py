@@ -58,9 +58,20 @@ class Command:
         return float(self.boundary_samples[-1])
 
     def counts(self, sample: FloatArray) -> FloatArray:
-        """Commanded counts at segment-clock samples (held at the ends), shape ``(n, axes)``."""
-        s = np.asarray(sample, dtype=np.float64)
-        return np.column_stack([np.interp(s, self.boundary_samples, q) for q in self.boundary_counts.T])
+        """Commanded counts at segment-clock samples (held at the ends), shape ``(n, axes)``.
+
+        Linear interpolation between boundaries, one search per sample for all axes (measured:
+        ``np.interp`` per axis searched six times and took 0.36 of the 0.48 s of a 10-minute
+        run's clock fit; this takes 0.08 s).
+        """
+        s = np.asarray(sample, dtype=np.float64).ravel()
+        b, q = self.boundary_samples, self.boundary_counts
+        k = np.searchsorted(b, s, side="right") - 1
+        np.clip(k, 0, b.size - 2, out=k)
+        lo = b[k]
+        frac = np.clip((s - lo) / (b[k + 1] - lo), 0.0, 1.0)  # boundaries strictly increase
+        q0 = q[k]
+        return q0 + frac[:, None] * (q[k + 1] - q0)
 
     def slope(self, sample: FloatArray) -> FloatArray:
         """Commanded counts per sample at segment-clock samples (zero outside the contour)."""
@@ -142,12 +153,14 @@ def fit_card_clock(log: CardLog, command: Command, axes: list[str], ticks_per_sa
     scale_c = np.abs(np.diff(command.boundary_counts, axis=0)).max() + 1.0
 
     def cost(offsets: FloatArray, rows: NDArray[np.int64]) -> FloatArray:
-        s = raw[rows][None, :] - offsets[:, None]
+        # One row at a time: its lookups run through the command in order, which the search
+        # and the cache favour (measured: 0.36 s for the 10-minute run's two searches with one
+        # np.interp per axis over all lookups at once, 0.09 s this way).
         total = np.zeros(offsets.size)
-        for j in range(ref.shape[1]):
-            d = np.interp(s.ravel(), command.boundary_samples, command.boundary_counts[:, j]).reshape(s.shape)
-            total += np.mean(np.minimum(np.abs(d - ref[rows, j][None, :]), 50.0 * scale_c), axis=1)
-        return total
+        for r in rows:
+            d = command.counts(raw[r] - offsets) - ref[r]
+            total += np.minimum(np.abs(d), 50.0 * scale_c).sum(axis=1)
+        return total / rows.size
 
     coarse = cost(cands, sub)
     best = int(np.argmin(coarse))
