@@ -81,45 +81,69 @@ def _head(text: str) -> tuple[list[str], int]:
     return lines, min(pos, len(text))
 
 
-def _segment_end(block: str) -> int:
+def _segment_end(block: bytes) -> int:
     """Offset of the first line of ``block`` that opens another segment (len(block) if none)."""
-    hits = [k + 1 for k in (block.find("\nChannels"), block.find("\n***End_of_Header***")) if k >= 0]
-    if block.startswith(("Channels", "***End_of_Header***")):
-        hits.append(0)
+    hits = []
+    for mark in (b"Channels", b"***End_of_Header***"):
+        # Searched without the line break in front, which numbers never hold, so the search
+        # skips through the data (measured: 0.05 s a 46 MB file with it, 0.01 s without).
+        k = block.find(mark)
+        while k > 0 and block[k - 1] != 0x0A:
+            k = block.find(mark, k + 1)
+        if k >= 0:
+            hits.append(k)
     return min(hits) if hits else len(block)
 
 
-def _bulk(block: str, sep: str, decimal: str, chan_cols: list[int],
-          with_x: bool) -> tuple[FloatArray, FloatArray] | None:
-    """All data rows at once, or None when a row holds text or has more fields than the first
-    (then rows are read one by one). Empty fields come back as NaN."""
-    if not block.strip():
+def _bulk(block: bytes, encoding: str, sep: str, decimal: str, chan_cols: list[int], with_x: bool,
+          comment_col: int | None = None) -> tuple[FloatArray, FloatArray, list[str]] | None:
+    """All data rows at once: values, X column (NaN without one) and comments (empty without a
+    comment column); None when a row holds text where numbers belong (then rows are read one
+    by one). Empty fields come back as NaN.
+
+    pandas reads the bytes as they are, with a first line naming every column up to the comment
+    column, so that rows of any width line up (measured on a 46 MB file: 0.19 s, against 0.40 s
+    for reading a decoded string and then splitting its lines for the comments).
+    """
+    if not block or block.isspace():
         return None
     import pandas as pd
 
     cols = ([0] if with_x else []) + chan_cols
+    width = max(cols + ([comment_col] if comment_col is not None else [])) + 1
+    names = [f"c{j}" for j in range(width)]
+    use = [names[j] for j in cols]
+    read = use if comment_col is None else [*use, names[comment_col]]
+    dtype: dict[str, object] = {n: (object if n not in use else np.float64) for n in read}
+    head = sep.join(names).encode("ascii") + b"\n"
     try:
-        frame = pd.read_csv(io.StringIO(block), sep=sep, decimal=decimal, header=None, usecols=cols,
-                            dtype=float, engine="c", comment=None, skip_blank_lines=True)
+        frame = pd.read_csv(io.BytesIO(head + block), sep=sep, decimal=decimal, header=0, encoding=encoding,
+                            usecols=read, dtype=dtype, engine="c", comment=None, skip_blank_lines=True,
+                            keep_default_na=False, na_values={n: [""] for n in read})
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
         return None
-    arr = frame[cols].to_numpy(dtype=np.float64)
+    arr = frame[use].to_numpy(dtype=np.float64)
     if arr.shape[0] == 0 or np.isinf(arr).any():
         return None
+    comments = [""] * arr.shape[0]
+    if comment_col is not None:
+        texts = frame[names[comment_col]]
+        for k in np.flatnonzero(texts.notna().to_numpy()):
+            comments[k] = str(texts.iat[k]).strip()
     if with_x:
-        return arr[:, 1:], arr[:, 0]
-    return arr, np.full(arr.shape[0], np.nan)
+        return arr[:, 1:], arr[:, 0], comments
+    return arr, np.full(arr.shape[0], np.nan), comments
 
 
-def _decode(path: Path, raw: bytes) -> str:
-    """UTF-8, else Windows-1252 (LabVIEW on a Western Windows writes the system code page), else
-    Latin-1 (which takes any byte)."""
+def _decode(path: Path, raw: bytes) -> tuple[str, str]:
+    """The text and its encoding: UTF-8, else Windows-1252 (LabVIEW on a Western Windows writes
+    the system code page), else Latin-1 (which takes any byte)."""
     for encoding in ("utf-8", "cp1252"):
         try:
-            return raw.decode(encoding)
+            return raw.decode(encoding), encoding
         except UnicodeDecodeError:
             continue
-    return raw.decode("latin-1")
+    return raw.decode("latin-1"), "latin-1"
 
 
 def _separator(lines: list[str]) -> str:
@@ -175,7 +199,8 @@ def read_lvm(path: Path) -> DaqTable:
         the X column otherwise).
     """
     try:
-        text = _decode(path, path.read_bytes())
+        raw = path.read_bytes()
+        text, encoding = _decode(path, raw)
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     lines, data_at = _head(text)
@@ -219,22 +244,18 @@ def read_lvm(path: Path) -> DaqTable:
     xs: list[float] = []
     bad = 0
     first_bad = 0
-    block = text[data_at:]
-    end = _segment_end(block)
-    if end < len(block):
-        warnings.append(f"{path}: more segments follow line {first_line + block.count(chr(10), 0, end) + 1}; "
+    # The data in bytes: every encoding read here writes ASCII as ASCII.
+    block_b = raw[len(text[:data_at].encode(encoding)):]
+    end = _segment_end(block_b)
+    if end < len(block_b):
+        line_no = first_line + block_b.count(b"\n", 0, end) + 1
+        warnings.append(f"{path}: more segments follow line {line_no}; "
                         "only the first is read")
-    block = block[:end]
-    bulk = _bulk(block, sep, decimal, chan_cols, x_columns != "No")
+    block_b = block_b[:end]
+    bulk = _bulk(block_b, encoding, sep, decimal, chan_cols, x_columns != "No", comment_col)
     if bulk is not None:
-        rows_arr, x_arr = bulk
-        if comment_col is not None:
-            rows_text = [ln for ln in block.splitlines() if ln.strip()]
-            if max(ln.count(sep) for ln in rows_text) >= comment_col:
-                comments = [ln.split(sep)[comment_col].strip() if ln.count(sep) >= comment_col else ""
-                            for ln in rows_text]
-        comments = comments or [""] * rows_arr.shape[0]
-    for number, line in enumerate([] if bulk is not None else block.splitlines(), start=first_line):
+        rows_arr, x_arr, comments = bulk
+    for number, line in enumerate([] if bulk is not None else block_b.decode(encoding).splitlines(), start=first_line):
         if not line.strip():
             continue
         cells = line.split(sep)
@@ -331,7 +352,8 @@ def read_daq_csv(path: Path, *, time_column: str | None = "time", decimal: str =
     rows, bad, first_bad = [], 0, 0
     # All rows at once when every row has exactly the header's number of fields.
     same_width = all(ln.count(sep) == len(heads) - 1 for ln in lines[1:])
-    bulk = _bulk("\n".join(lines[1:]), sep, decimal, list(range(len(heads))), False) if same_width else None
+    bulk = _bulk("\n".join(lines[1:]).encode(), "utf-8", sep, decimal, list(range(len(heads))), False) \
+        if same_width else None
     whole = bulk[0] if bulk is not None and bulk[0].shape == (len(lines) - 1, len(heads)) else None
     for k, line in enumerate(lines[1:] if whole is None else [], start=header_lines + 2):
         cells = line.split(sep)
