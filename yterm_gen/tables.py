@@ -14,7 +14,6 @@ ytgen files, hand-written motions) and reads the sidecar's notes when it is ther
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import math
 import os
@@ -24,6 +23,7 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -329,6 +329,10 @@ def csv_file(headers: Sequence[str], columns: Sequence[FloatArray], formats: Seq
 def format_columns(headers: Sequence[str], columns: Sequence[FloatArray], formats: Sequence[str]) -> str:
     """CSV text with a header and fixed per-column number formats.
 
+    The text is what printf-style formatting of each value gives (``fmt % value``), to the byte.
+    ``%.Nf`` columns of finite floats and ``%d`` columns of integers are formatted by
+    :func:`_fixed_point` with array operations, every other column value by value.
+
     Parameters
     ----------
     headers : sequence of str
@@ -343,16 +347,100 @@ def format_columns(headers: Sequence[str], columns: Sequence[FloatArray], format
     text : str
         The file content, LF line endings, deterministic for identical inputs.
     """
-    buf = io.StringIO()
-    buf.write(",".join(headers) + "\n")
-    if columns:
-        arr = np.column_stack([np.asarray(c) for c in columns]) if len(columns) > 1 else np.asarray(columns[0])[:, None]
-        # The same printf formatting as np.savetxt, a block of rows per % operation (half the time).
-        line = ",".join(formats) + "\n"
-        for i in range(0, arr.shape[0], ROWS_PER_BLOCK):
-            chunk = arr[i:i + ROWS_PER_BLOCK]
-            buf.write((line * chunk.shape[0]) % tuple(chunk.ravel().tolist()))
-    return buf.getvalue()
+    head = ",".join(headers) + "\n"
+    if not columns:
+        return head
+    if len(formats) != len(columns):
+        raise ValueError(f"{len(columns)} columns and {len(formats)} formats")
+    arrays = [np.asarray(c) for c in columns]
+    n = arrays[0].shape[0]
+    if any(a.shape != (n,) for a in arrays):
+        raise ValueError("columns must be one-dimensional and of one length")
+    if n == 0:
+        return head
+    # Built character position by character position, each a row of n (the rows are written
+    # whole, several times faster than columns of a row-major table; measured, formatting
+    # neighbouring columns of one format together was slower); a position a value does not use
+    # holds a NUL, removed from the text at the end in one pass.
+    blocks: list[NDArray[np.uint8]] = []
+    sep = np.full((1, n), ord(","), dtype=np.uint8)
+    for k, (a, fmt) in enumerate(zip(arrays, formats, strict=True)):
+        if k:
+            blocks.append(sep)
+        fixed = _fixed_point(a, fmt)
+        blocks.append(fixed if fixed is not None else _printf(a, fmt))
+    blocks.append(np.full((1, n), ord("\n"), dtype=np.uint8))
+    table = np.ascontiguousarray(np.concatenate(blocks).T)
+    return head + table.tobytes().translate(None, b"\0").decode("ascii")
+
+
+def _printf(values: NDArray[Any], fmt: str) -> NDArray[np.uint8]:
+    """A column formatted value by value: its characters, one row per position, left-aligned
+    and NUL after the end."""
+    text = np.array([(fmt % v).encode("ascii") for v in values.tolist()])
+    return np.ascontiguousarray(text.view(np.uint8).reshape(values.shape[0], -1).T)
+
+
+#: ``%.Nf`` with N from 0 to 9.
+_FIXED = re.compile(r"%\.([0-9])f")
+#: Largest ``|value| * 10**N`` formatted by array operations: well inside the float's 53 bits,
+#: so the scaled value still shows where it lies between two integers.
+_FIXED_LIMIT = 2.0**50
+
+
+def _fixed_point(values: NDArray[Any], fmt: str) -> NDArray[np.uint8] | None:
+    """A ``%.Nf`` column of finite floats, or a ``%d`` column of integers, formatted with array
+    operations (None for any other column): its characters, one row per position, right-aligned
+    and NUL before the start.
+
+    The value scaled by ``10**N`` is rounded to an integer, whose digits are then written out.
+    The scaling rounds (by at most half a unit in the last place of the product), so where the
+    scaled value lies within that of a half-way point the integer is taken from printf itself;
+    elsewhere both round the same way. The reason for writing this was measured: printf value by
+    value took 0.60 s for a 10-minute run's analysis tables (3.3 million numbers), a sixth of
+    the whole ``ytgen analyze``; this takes 0.22 s.
+    """
+    m = _FIXED.fullmatch(fmt)
+    if fmt == "%d" and (np.issubdtype(values.dtype, np.signedinteger)
+                        or (np.issubdtype(values.dtype, np.unsignedinteger) and values.dtype.itemsize < 8)):
+        decimals, negative, scaled = 0, values < 0, np.abs(values.astype(np.int64))
+    elif m is not None and values.dtype == np.float64:
+        decimals = int(m.group(1))
+        x = values * 10.0**decimals
+        if not np.isfinite(x).all() or np.abs(x).max() >= _FIXED_LIMIT:
+            return None
+        negative = np.signbit(values)
+        ax = np.abs(x)
+        nearest = np.rint(ax)
+        scaled = nearest.astype(np.int64)
+        tie = np.flatnonzero(np.abs(ax - nearest) >= 0.5 - ax * 2.0**-50)
+        for i in tie.tolist():
+            scaled[i] = int((fmt % abs(float(values[i]))).replace(".", ""))
+    else:
+        return None
+    n = values.shape[0]
+    # Digits by floor division and a product (numpy's divmod on int64 measured 9x slower than //).
+    whole = scaled // 10**decimals
+    frac = scaled - whole * 10**decimals
+    digits = max(1, len(str(int(whole.max()))))
+    width = 1 + digits + (1 + decimals if decimals else 0)
+    chars = np.empty((width, n), dtype=np.uint8)
+    chars[0] = np.where(negative, ord("-"), 0)
+    rest = whole
+    for p in range(digits):  # p: power of ten, from the units up; the units digit is always written
+        up = rest // 10
+        chars[digits - p] = rest - up * 10 + 48
+        if p:
+            chars[digits - p] *= whole >= 10**p
+        rest = up
+    if decimals:
+        chars[digits + 1] = ord(".")
+        rest = frac
+        for i in range(decimals - 1, -1, -1):
+            up = rest // 10
+            chars[digits + 2 + i] = rest - up * 10 + 48
+            rest = up
+    return chars
 
 
 def no_negative_zero(text: str) -> str:
@@ -360,10 +448,6 @@ def no_negative_zero(text: str) -> str:
     if text.startswith("-") and not any(c in "123456789" for c in text.split("e")[0]):
         return text[1:]
     return text
-
-
-#: Rows formatted per string operation in :func:`format_columns`.
-ROWS_PER_BLOCK = 512
 
 
 def atomic_write(path: Path, content: str | bytes) -> None:
