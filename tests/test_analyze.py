@@ -241,6 +241,23 @@ def test_daq_without_sync_edges_or_with_fewer_channels(tm1_run, tmp_path: Path) 
     assert code == 1 and "gyro_y" in text and "Traceback" not in text, text
 
 
+def test_daq_read_in_the_background_reports_its_errors_and_notes(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # The DAQ file is read on a thread of its own while the log is analysed: what its reader
+    # refuses is still one clean line, and what it notes still reaches the summary.
+    run = _copy(tm1_run[0], tmp_path)
+    good = (run / "daq.lvm").read_text()
+    (run / "daq.lvm").write_text("not a measurement\n" + good)
+    _refused(run, "daq.lvm: not a LabVIEW measurement file")
+    lines = good.splitlines()
+    first = lines.index(next(ln for ln in lines if ln.startswith("X_Value"))) + 1
+    lines[first + 40] = lines[first + 40].replace("\t", "\tx", 1)  # one row of text: skipped, counted
+    (run / "daq.lvm").write_text("\n".join(lines) + "\n")
+    code, text = _analyze(str(run), "-o", str(tmp_path / "rep"))
+    assert code == 0, text
+    warnings = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]["warnings"]
+    assert any(w.startswith("daq.lvm: ") and "1 rows are not numbers" in w for w in warnings), warnings
+
+
 def test_corrupted_log_lines_are_counted_and_skipped(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     run = _copy(tm1_run[0], tmp_path)
     lines = (run / "card.log").read_text().splitlines()

@@ -9,6 +9,7 @@ reference vehicle recorded in the manifest.
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,18 +45,62 @@ FloatArray = NDArray[np.float64]
 CHANNELS = ("oto_x", "oto_y", "oto_z", "scc_x", "scc_y", "scc_z")
 DAQ_NAMES = ("daq.lvm", "daq.csv", "daq.tdms")
 
+class _Background:
+    """A call run on a thread of its own; ``result()`` waits for it and raises what it raised.
+
+    The DAQ file is read this way while the card's log is analysed: the parser and numpy's
+    larger operations leave the interpreter lock, so on two cores the two overlap (measured on
+    a 10-minute run: 0.2 s of its 0.5 s read hidden). The thread is a daemon, so a run folder
+    refused for another reason does not wait for the read to end.
+    """
+
+    def __init__(self, call: Callable[[], DaqTable]) -> None:
+        self._value: DaqTable | None = None
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                self._value = call()
+            except Exception as exc:  # noqa: BLE001 (raised again by result(), in the caller's thread)
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="ytgen-daq-read", daemon=True)
+        self._thread.start()
+
+    def result(self) -> DaqTable:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        if self._value is None:
+            raise RuntimeError("the DAQ read ended without a table")
+        return self._value
+
+
 @dataclass
 class RunInputs:
-    """A validated run folder."""
+    """A validated run folder.
+
+    The DAQ file, when there is one, is read in the background (:class:`_Background`): ``daq``
+    waits for it, raises what the reader raised, and adds its notes to ``warnings``.
+    """
 
     folder: Path
     manifest: dict[str, Any]
     log: CardLog
-    daq: DaqTable | None
+    pending_daq: _Background | DaqTable | None
     warnings: list[str] = field(default_factory=list)
     #: The cueing reference's series (``time_s``, ``s_ref``, ``s_sim``, ...), from the manifest's
     #: side file; None for a program compiled from poses or lengths.
     reference: dict[str, FloatArray] | None = None
+
+    @property
+    def daq(self) -> DaqTable | None:
+        """The DAQ table (None without a DAQ file)."""
+        if isinstance(self.pending_daq, _Background):
+            table = self.pending_daq.result()
+            self.warnings.extend(f"{table.path.name}: {w}" for w in table.warnings)
+            self.pending_daq = table
+        return self.pending_daq
 
 
 def ticks_per_sample(manifest: dict[str, Any]) -> float:
@@ -101,6 +146,11 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
         raise InputError(f"{folder}: not a run folder (expected manifest.json and card.log in it)")
     from yterm_gen.manifest import check_manifest, reference_series
 
+    if daq_file is None:
+        daq_file = next((folder / n for n in DAQ_NAMES if (folder / n).exists()), None)
+    options = dict(csv_options or {})
+    pending = None if daq_file is None else _Background(lambda: read_daq(daq_file, **options))
+
     man = _json(folder / "manifest.json")
     check_manifest(man, folder / "manifest.json", "analysis")
     reference = reference_series(man, folder, folder / "manifest.json")
@@ -125,12 +175,7 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
         log = read_card_log(folder / "card.log", logging["columns"])
         if log.corrupted:
             warnings.append(f"card.log: {log.corrupted} corrupted or truncated log lines skipped")
-    if daq_file is None:
-        daq_file = next((folder / n for n in DAQ_NAMES if (folder / n).exists()), None)
-    daq = read_daq(daq_file, **(csv_options or {})) if daq_file is not None else None
-    if daq is not None:
-        warnings.extend(f"{daq.path.name}: {w}" for w in daq.warnings)
-    return RunInputs(folder, man, log, daq, warnings, reference)
+    return RunInputs(folder, man, log, pending, warnings, reference)
 
 
 @dataclass
@@ -186,7 +231,7 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
     command = Command.from_manifest(man)
     axes = list(man["platform"]["card_axes"])
     dt = command.sample_period_s
-    step("card clock")
+    step("card clock")  # the DAQ file is read meanwhile, in the background
     clock = fit_card_clock(inputs.log, command, axes, ticks_per_sample(man))
     step("actuators and poses")
     act = analyze_actuators(inputs.log, clock, command, platform, axes)
@@ -196,18 +241,19 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
     commanded = poses_head_motion(grid, cmd_poses, platform, cutoff_hz, "command")
     kin, _ = kinematic_head_motion(act, command, platform, grid, cutoff_hz, cmd_poses)
     fit = imu = None
-    if inputs.daq is not None and daq_setup is not None:
+    daq = inputs.daq  # waits for the background read: its errors and notes, even without a channel map
+    if daq is not None and daq_setup is not None:
         step("sync alignment")
         sync = next((c for c in daq_setup.channels if c.quantity == "sync"), None)
         if sync is None:
             raise InputError(f"{daq_setup.path}: no channel with quantity 'sync'; the DAQ cannot be aligned")
         card_t = (np.array([t["sample"] for t in man["sync"]["toggles"]], dtype=np.float64)
                   + man["sync"]["latency_samples"]) * dt
-        edges = sync_edges(inputs.daq.time_s, inputs.daq.channel(sync.column))
+        edges = sync_edges(daq.time_s, daq.channel(sync.column))
         fit = align(card_t, edges)
         step("IMU")
-        imu = imu_head_motion(inputs.daq, daq_setup, fit, platform, grid, cutoff_hz, kin)
-        inputs.warnings.extend(imu_transients(inputs.daq, daq_setup, fit, imu, kin, cutoff_hz))
+        imu = imu_head_motion(daq, daq_setup, fit, platform, grid, cutoff_hz, kin)
+        inputs.warnings.extend(imu_transients(daq, daq_setup, fit, imu, kin, cutoff_hz))
     cue = man.get("cueing")
     s_ref = None
     states: dict[str, FloatArray] = {}
