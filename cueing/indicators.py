@@ -82,6 +82,27 @@ class ChannelScores:
                 "correlation": self.correlation, "delay_s": self.delay_s, "delay_at_bound": self.delay_at_bound}
 
 
+def class_codes(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: bool = False) -> NDArray[np.int8]:
+    """Class of every sample as an index into ``CLASSES``, -1 where not counted (see :func:`classify`)."""
+    e = s_ref - s_sim
+    active = np.abs(e) > margin
+    out = np.full(s_ref.shape, -1, dtype=np.int8)
+    if thesis:
+        prod = s_ref * s_sim
+        out[active & (prod < 0)] = _CODE["false"]
+        out[active & (prod >= 0)] = _CODE["scaled"]
+        return out
+    ref_cue = np.abs(s_ref) > margin
+    sim_cue = np.abs(s_sim) > margin
+    both = active & ref_cue & sim_cue
+    same = np.sign(s_ref) == np.sign(s_sim)
+    out[both & ~same] = _CODE["false"]
+    out[both & same] = _CODE["scaled"]
+    out[active & sim_cue & ~ref_cue] = _CODE["spurious"]
+    out[active & ref_cue & ~sim_cue] = _CODE["missing"]
+    return out
+
+
 def classify(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: bool = False) -> NDArray[np.str_]:
     """Class of every sample: ``""`` (not counted), ``false``, ``spurious``, ``scaled`` or ``missing``.
 
@@ -99,21 +120,11 @@ def classify(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: boo
     classes : (n,) ndarray of str
         One label per sample.
     """
-    e = s_ref - s_sim
-    active = np.abs(e) > margin
-    out = np.full(s_ref.shape, "", dtype="<U8")
-    if thesis:
-        prod = s_ref * s_sim
-        out[active & (prod < 0)] = "false"
-        out[active & (prod >= 0)] = "scaled"
-        return out
-    ref_cue = np.abs(s_ref) > margin
-    sim_cue = np.abs(s_sim) > margin
-    out[active & ref_cue & sim_cue & (np.sign(s_ref) != np.sign(s_sim))] = "false"
-    out[active & ref_cue & sim_cue & (np.sign(s_ref) == np.sign(s_sim))] = "scaled"
-    out[active & sim_cue & ~ref_cue] = "spurious"
-    out[active & ref_cue & ~sim_cue] = "missing"
-    return out
+    return np.array([*CLASSES, ""], dtype="<U8")[class_codes(s_ref, s_sim, margin, thesis=thesis)]
+
+
+#: Index of each class in ``CLASSES``.
+_CODE = {c: i for i, c in enumerate(CLASSES)}
 
 
 def _delay(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, max_lag_s: float) -> float:
@@ -155,23 +166,22 @@ def channel_scores(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, margin: fl
     s_ref = np.asarray(s_ref, dtype=np.float64)
     s_sim = np.asarray(s_sim, dtype=np.float64)
     e = s_ref - s_sim
-    cls = classify(s_ref, s_sim, margin, thesis=thesis)
+    # Classes as small integers (measured: comparing string labels took half of this function).
+    cls = class_codes(s_ref, s_sim, margin, thesis=thesis)
     de = np.diff(e)
     if thesis:
-        step_cls = np.where(cls[1:] == cls[:-1], cls[1:], "")
+        step_cls = np.where(cls[1:] == cls[:-1], cls[1:], -1)
     else:
         # Each step with an active end goes to the worse class of its two ends.
-        r = np.full(cls.shape, len(SEVERITY))
-        for i, c in enumerate(SEVERITY):
-            r[cls == c] = i
-        worse = np.minimum(r[1:], r[:-1])
-        step_cls = np.array([*SEVERITY, ""], dtype="<U8")[worse]
+        rank = np.array([SEVERITY.index(c) for c in CLASSES] + [len(SEVERITY)])[cls]  # -1 -> last
+        worse = np.minimum(rank[1:], rank[:-1])
+        step_cls = np.array([_CODE[c] for c in SEVERITY] + [-1], dtype=np.int8)[worse]
     mag, var, mag2, var2, tim = {}, {}, {}, {}, {}
-    for c in CLASSES:
-        m = cls == c
+    for i, c in enumerate(CLASSES):
+        m = cls == i
         mag[c] = float(np.sum(np.abs(e[m])) * dt_s)
         mag2[c] = float(np.sqrt(np.sum(e[m] ** 2) * dt_s))
-        step = step_cls == c
+        step = step_cls == i
         var[c] = float(np.sum(np.abs(de[step])))
         var2[c] = float(np.sqrt(np.sum((de[step] / dt_s) ** 2) * dt_s))
         tim[c] = float(np.count_nonzero(m) * dt_s)
