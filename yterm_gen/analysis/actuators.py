@@ -153,13 +153,18 @@ def fit_card_clock(log: CardLog, command: Command, axes: list[str], ticks_per_sa
     scale_c = np.abs(np.diff(command.boundary_counts, axis=0)).max() + 1.0
 
     def cost(offsets: FloatArray, rows: NDArray[np.int64]) -> FloatArray:
-        # One row at a time: its lookups run through the command in order, which the search
-        # and the cache favour (measured: 0.36 s for the 10-minute run's two searches with one
-        # np.interp per axis over all lookups at once, 0.09 s this way).
+        # One log line at a time, so its lookups run through the command in order, which the
+        # search and the cache favour, and at most 4 096 candidates at a time, so the
+        # temporaries stay in the cache (measured on the 10-minute run: 0.36 s for its two
+        # searches with one np.interp per axis over all lookups at once, 0.09 s line by line,
+        # 0.05 s in blocks of candidates).
         total = np.zeros(offsets.size)
-        for r in rows:
-            d = command.counts(raw[r] - offsets) - ref[r]
-            total += np.minimum(np.abs(d), 50.0 * scale_c).sum(axis=1)
+        for lo in range(0, offsets.size, 4096):
+            part = offsets[lo:lo + 4096]
+            acc = total[lo:lo + 4096]
+            for r in rows:
+                d = command.counts(raw[r] - part) - ref[r]
+                acc += np.minimum(np.abs(d), 50.0 * scale_c).sum(axis=1)
         return total / rows.size
 
     coarse = cost(cands, sub)
