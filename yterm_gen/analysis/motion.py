@@ -182,7 +182,8 @@ def imu_transients(table: DaqTable, daq: DaqSetup, fit: Alignment, imu: HeadMoti
             continue
         c = np.concatenate([[0.0], np.cumsum(v)])
         k = np.arange(w, v.size - w + 1)
-        step = (c[k + w] - c[k]) / w - (c[k] - c[k - w]) / w  # mean after minus mean before sample k
+        # Mean after minus mean before sample k, from the cumulative sums at k + w, k and k - w.
+        step = (c[2 * w:] - c[w:c.size - w]) / w - (c[w:c.size - w] - c[:c.size - 2 * w]) / w
         spread = 1.4826 * float(np.median(np.abs(step - np.median(step))))
         kind = q.rsplit("_", 1)[0]
         big = (np.abs(step) > TRANSIENT_SPREADS * spread) & (np.abs(step) > TRANSIENT_FLOOR.get(kind, 0.0))
