@@ -83,7 +83,22 @@ class ChannelScores:
 
 
 def class_codes(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: bool = False) -> NDArray[np.int8]:
-    """Class of every sample as an index into ``CLASSES``, -1 where not counted (see :func:`classify`)."""
+    """Class of every sample as an index into ``CLASSES``, -1 where not counted (see :func:`classify`).
+
+    Parameters
+    ----------
+    s_ref, s_sim : (n,) ndarray
+        Vehicle and simulator responses (modulation).
+    margin : float
+        Acceptable margin.
+    thesis : bool
+        The thesis's rules.
+
+    Returns
+    -------
+    codes : (n,) ndarray of int8
+        ``CLASSES`` index per sample, -1 where the sample counts for nothing.
+    """
     e = s_ref - s_sim
     active = np.abs(e) > margin
     out = np.full(s_ref.shape, -1, dtype=np.int8)
