@@ -124,6 +124,7 @@ def _sweep(tmp_path: Path, n: int, seed: int) -> dict[str, int]:
     return counts
 
 
+@pytest.mark.slow
 def test_fuzzed_programs_are_safe_on_every_sample(tmp_path: Path) -> None:
     counts = _sweep(tmp_path, 240, seed=2026)
     # The generator reaches both sides: programs to check, and motions beyond the limits.

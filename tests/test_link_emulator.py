@@ -223,6 +223,7 @@ def test_slow_replies_within_the_deadline_still_upload() -> None:
         slow.send("MG 1")
 
 
+@pytest.mark.slow
 def test_nothing_runs_after_a_failed_upload(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from yterm_gen.link.run import run_program
 

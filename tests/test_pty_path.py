@@ -24,6 +24,7 @@ def run(*args: str) -> tuple[int, str]:
     return result.exit_code, result.output
 
 
+@pytest.mark.slow
 def test_combined_sequence_over_a_pty(tmp_path: Path) -> None:
     build = tmp_path / "build"
     code, text = run("compile", "-o", str(build))

@@ -18,6 +18,7 @@ from browser import chromium, reports, screenshot
 pytestmark = pytest.mark.skipif(chromium() is None, reason="no Chromium on this machine (apt-get install chromium)")
 
 
+@pytest.mark.slow
 def test_reports_render_in_chromium(tmp_path: Path) -> None:
     from PIL import Image
 

@@ -48,6 +48,7 @@ def _true(model) -> np.ndarray:  # type: ignore[no-untyped-def]
 
 
 # -- upload ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_corrupted_uploads_never_move_anything(surge) -> None:  # type: ignore[no-untyped-def]
     """1 000 uploads of a motion program at 0.005 errors per byte to a homed card with the servo model."""
     text = surge.files["surge-step.dmc"].decode("ascii")
@@ -182,6 +183,7 @@ def _wait_parked(model, park, seconds: float = 30.0) -> None:  # type: ignore[no
         time.sleep(0.05)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_to_ytgen_run_stops_lowers_and_parks(build: Path, tmp_path: Path, sig: int) -> None:
     with _lab_card(build) as (park, _transport, model, port):
@@ -198,6 +200,7 @@ def test_a_signal_to_ytgen_run_stops_lowers_and_parks(build: Path, tmp_path: Pat
         assert record["status"] == "interrupted" and record["signal"] == signal.Signals(sig).name
 
 
+@pytest.mark.slow
 def test_a_cut_link_ends_in_the_card_watchdogs_stop(build: Path, tmp_path: Path) -> None:
     with _lab_card(build) as (park, transport, model, port):
         proc = _start_run(build, port, tmp_path / "run")
@@ -211,6 +214,7 @@ def test_a_cut_link_ends_in_the_card_watchdogs_stop(build: Path, tmp_path: Path)
         assert b"YTGEN WATCHDOG" in model.printed
 
 
+@pytest.mark.slow
 def test_a_flooding_card_cannot_hold_off_the_deadline(build: Path, tmp_path: Path) -> None:
     with _lab_card(build) as (park, transport, model, port):
         t0 = time.monotonic()

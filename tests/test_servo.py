@@ -171,6 +171,7 @@ def test_tune_cli_outputs(tmp_path: Path) -> None:
     assert (out / "report.html").read_text().count("data:image/png") == 2
 
 
+@pytest.mark.slow
 def test_tune_search_writes_gains_that_compile(tmp_path: Path) -> None:
     out = tmp_path / "s"
     code, text = run("tune", "-o", str(out), "--search", "--mass-range", "10,80,10")
@@ -230,6 +231,7 @@ def test_gains_in_the_wrong_units_are_refused_naming_the_unit_meant(tmp_path) ->
     assert not (tmp_path / "b").exists()
 
 
+@pytest.mark.slow
 def test_tune_explains_its_gamma_against_the_thesis_and_warns_about_worse_tracking(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import json
 

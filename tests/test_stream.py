@@ -217,6 +217,7 @@ def _pty_homed_and_uploaded(tmp_path: Path, log: str) -> tuple[Path, Any, thread
     return build, transport, thread
 
 
+@pytest.mark.slow
 def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> None:
     """The lab's path over a real pseudo-terminal: ytgen run feeding a streamed motion, killed
     with SIGKILL mid-feed; the card stops and parks by itself."""
@@ -245,6 +246,7 @@ def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> Non
     assert not (tmp_path / "r").exists()  # a killed run leaves no half-written folder
 
 
+@pytest.mark.slow
 def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
     build, transport, thread = _pty_homed_and_uploaded(tmp_path, "pos@100ms")
     try:

@@ -46,6 +46,7 @@ def _wait_for_port(port: int, proc: subprocess.Popen[str], seconds: float = 30.0
     raise AssertionError("the emulator did not listen")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not README.exists(), reason="not in a checkout (the installed-wheel run)")
 def test_readme_workflow_runs_as_written(tmp_path: Path) -> None:
     (tmp_path / "data").symlink_to(ROOT / "data")
