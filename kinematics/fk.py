@@ -81,6 +81,11 @@ def _check_lengths(lengths: FloatArray) -> FloatArray:
     return L
 
 
+#: Samples per block of :func:`newton_solve` (measured on 60 000 samples from commanded poses:
+#: 0.28 s at once, 0.19 s in blocks of 4 096, whose arrays stay in the cache).
+_NEWTON_BLOCK = 4096
+
+
 def newton_solve(
     lengths: FloatArray,
     geom: PlatformGeometry,
@@ -121,6 +126,15 @@ def newton_solve(
         Jacobian at the returned poses.
     """
     n = lengths.shape[0]
+    if n > _NEWTON_BLOCK:
+        # Samples are independent: in blocks that stay in the cache, to the same numbers.
+        out = (np.empty((n, 3)), np.empty((n, 3, 3)), np.empty(n, dtype=np.int64), np.empty(n), np.empty((n, 6, 6)))
+        for lo in range(0, n, _NEWTON_BLOCK):
+            hi = min(n, lo + _NEWTON_BLOCK)
+            part = newton_solve(lengths[lo:hi], geom, t0[lo:hi], R0[lo:hi], tol_m=tol_m, max_iter=max_iter)
+            for whole, block in zip(out, part, strict=True):
+                whole[lo:hi] = block
+        return out
     t = np.array(t0, dtype=np.float64, copy=True)
     R = np.array(R0, dtype=np.float64, copy=True)
     iterations = np.zeros(n, dtype=np.int64)
@@ -215,7 +229,7 @@ def _result(
     start: FloatArray,
     max_step_m: float | None,
 ) -> FKResult:
-    Js = J.copy()
+    Js = J  # scaled in place: the solver's Jacobian is not used after this
     Js[:, :, 3:] /= geom.top_radius_m
     near = near_singular(Js, NEAR_SINGULAR_COND)
     if max_step_m is None:

@@ -118,24 +118,39 @@ def jacobian_rt(t: FloatArray, R: FloatArray, geom: PlatformGeometry) -> tuple[F
     lengths : (n, 6) ndarray
         Leg lengths [m].
     """
+    n = t.shape[0]
+    J = np.empty((n, 6, 6))
+    lengths = np.empty((n, 6))
+    # Component-wise, legs along the first axis and samples along the second, so that every
+    # operation runs over the samples in one stretch, in blocks that stay in the cache
+    # (measured for 60 000 samples: 24-38 ms with samples first, where each inner loop covers
+    # six legs; 25 ms so in one block, 12 ms in blocks of 4 096); the same numbers to the bit.
+    for lo in range(0, n, _JACOBIAN_BLOCK):
+        hi = min(n, lo + _JACOBIAN_BLOCK)
+        J[lo:hi], lengths[lo:hi] = _jacobian_block(t[lo:hi], R[lo:hi], geom)
+    return J, lengths
+
+
+#: Samples per block of :func:`jacobian_rt`.
+_JACOBIAN_BLOCK = 4096
+
+
+def _jacobian_block(t: FloatArray, R: FloatArray, geom: PlatformGeometry) -> tuple[FloatArray, FloatArray]:
+    """:func:`jacobian_rt` of a block, as ``(n, 6, 6)`` and ``(n, 6)`` views of (leg, sample) arrays."""
     pt = geom.top_joints
     b = geom.base_joints
-    n = t.shape[0]
-    # Component-wise on flat (n, 6) arrays: several times faster than einsum and np.cross here.
-    rp = [
-        R[:, c, 0, None] * pt[:, 0] + R[:, c, 1, None] * pt[:, 1] + R[:, c, 2, None] * pt[:, 2]
-        for c in range(3)
-    ]
-    v = [rp[c] + (t[:, c, None] - b[:, c]) for c in range(3)]
+    Rc = [[np.ascontiguousarray(R[:, c, k]) for k in range(3)] for c in range(3)]
+    rp = [pt[:, 0, None] * Rc[c][0] + pt[:, 1, None] * Rc[c][1] + pt[:, 2, None] * Rc[c][2] for c in range(3)]
+    v = [rp[c] + (np.ascontiguousarray(t[:, c]) - b[:, c, None]) for c in range(3)]
     lengths = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     inv = 1.0 / lengths
     u = [v[c] * inv for c in range(3)]
-    J = np.empty((n, 6, 6))
-    J[:, :, 0], J[:, :, 1], J[:, :, 2] = u
-    J[:, :, 3] = rp[1] * u[2] - rp[2] * u[1]
-    J[:, :, 4] = rp[2] * u[0] - rp[0] * u[2]
-    J[:, :, 5] = rp[0] * u[1] - rp[1] * u[0]
-    return J, lengths
+    JT = np.empty((6, 6, t.shape[0]))  # column, leg, sample
+    JT[0], JT[1], JT[2] = u
+    JT[3] = rp[1] * u[2] - rp[2] * u[1]
+    JT[4] = rp[2] * u[0] - rp[0] * u[2]
+    JT[5] = rp[0] * u[1] - rp[1] * u[0]
+    return JT.transpose(2, 1, 0), lengths.T
 
 
 def jacobian(pose: FloatArray, geom: PlatformGeometry) -> FloatArray:
@@ -216,6 +231,9 @@ def near_singular(Js: FloatArray, threshold: float) -> NDArray[np.bool_]:
     flag : (n,) ndarray of bool
         True where ``cond_2 > threshold``.
     """
+    if Js.shape[0] > _JACOBIAN_BLOCK:  # in blocks that stay in the cache
+        return np.concatenate([near_singular(Js[lo:lo + _JACOBIAN_BLOCK], threshold)
+                               for lo in range(0, Js.shape[0], _JACOBIAN_BLOCK)])
     m = Js.shape[-1]
     try:
         inv = np.linalg.inv(Js)
