@@ -175,7 +175,8 @@ def sensor_state_controller(motion: VehicleMotion, params: SSCParams, setup: Sim
     # high-passes (x, y, z), tilt low-passes (x, y), rotational high-passes (roll, pitch, yaw), all
     # on the error ref - s. Stepped inline in the loop below (transposed direct form II, the
     # arithmetic of FilterBank.step): measured, a FilterBank call for them took 2.7 us a sample,
-    # a third of the loop.
+    # a third of the loop, when its step looped over the sections, and with the step generated
+    # as straight-line code it still costs 5 % of the controller's speed.
     (tx, ty, tz, lx_, ly_, rr, rp, ry) = (_one_section(sos) for sos in (*hp1, *lp2, *hp3))
     rw = [float(params.rot_washout_rad_s[i]) for i in range(3)]
     rate_max = float(params.tilt_rate_max_rad_s)
