@@ -50,8 +50,10 @@ class _Background:
 
     The DAQ file is read this way while the card's log is analysed: the parser and numpy's
     larger operations leave the interpreter lock, so on two cores the two overlap (measured on
-    a 10-minute run: 0.2 s of its 0.5 s read hidden). The thread is a daemon, so a run folder
-    refused for another reason does not wait for the read to end.
+    a 10-minute run as a process: 3.1 s reading the file in turn, 2.8 s on a thread; reading it,
+    and aligning it, in a forked process measured no faster on this two-core machine, the two
+    processes slowing each other as much as they overlapped). The thread is a daemon, so a run
+    folder refused for another reason does not wait for the read to end.
     """
 
     def __init__(self, call: Callable[[], DaqTable]) -> None:
