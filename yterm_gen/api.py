@@ -139,8 +139,8 @@ class Simulation:
     def write(self, folder: str | Path, report: bool = True) -> list[str]:
         """Write what ``ytgen simulate`` writes into ``folder`` (all files or none); returns their
         names. ``report=False`` leaves out ``report.html``."""
-        from yterm_gen.simulate import json_ready, pose_csv, sensors_csv
-        from yterm_gen.tables import staged_outputs
+        from yterm_gen.simulate import pose_csv, sensors_csv
+        from yterm_gen.tables import json_ready, staged_outputs
 
         names: list[str] = []
         with staged_outputs(Path(folder)) as stage:
@@ -236,8 +236,9 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     """
     from cueing.motion import VehicleMotion
     from yterm_gen.cueing_config import load_vestibular
-    from yterm_gen.simulate import cross_model, json_ready, summary, timings_doc
+    from yterm_gen.simulate import cross_model, summary, timings_doc
     from yterm_gen.simulate import simulate as run_simulation
+    from yterm_gen.tables import json_ready
 
     plat = _platform(platform, servo)
     config = simulation_config(model=model, margins=margins, rate_hz=rate_hz, stroke_use=stroke_use,

@@ -10,10 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from cueing.mpc import MPCParams
-from cueing.ssc import SSCParams
 from cueing.vestibular import VestibularModel, canal_tf, otolith_tf
-from cueing.washout import WashoutParams
 from yterm_gen.config import Field, Quantity, check_keys, parse_section, read_toml
 from yterm_gen.errors import ConfigError
 from yterm_gen.resources import data_path
@@ -179,7 +176,11 @@ def load_params(algorithm: str, path: Path | None = None) -> tuple[Any, dict[str
             raise ConfigError(f"{p}: key 'parameters.horizon' must be at least two steps ({2.0 * v['step']:g} s)")
         if float(v["terminal_rest"]) not in (0.0, 1.0):
             raise ConfigError(f"{p}: key 'parameters.terminal_rest' must be 0 or 1")
+    # The algorithms' modules are imported for the one in use only (``ytgen analyze`` needs none
+    # of them: the predictive controller's took 40 ms to import).
     if algorithm == "mpc":
+        from cueing.mpc import MPCParams
+
         params: Any = MPCParams(
             step_s=float(v["step"]), horizon_s=float(v["horizon"]), weight_otolith=v["weight_otolith"],
             weight_canal=v["weight_canal"], false_weight=float(v["false_weight"]), deadzone=float(v["deadzone"]),
@@ -193,6 +194,8 @@ def load_params(algorithm: str, path: Path | None = None) -> tuple[Any, dict[str
             stop_accel_m_s2=float(v["stop_accel"]), force_use=float(v["force_use"]),
             weight_force=float(v["weight_force"]))
     elif algorithm == "cwa":
+        from cueing.washout import WashoutParams
+
         params = WashoutParams(
             scale_force=v["scale_force"], scale_rate=v["scale_rate"], trans_scale=v["trans_scale"],
             trans_wn_rad_s=v["trans_wn"], trans_zeta=v["trans_zeta"], trans_wb_rad_s=v["trans_wb"],
@@ -200,6 +203,8 @@ def load_params(algorithm: str, path: Path | None = None) -> tuple[Any, dict[str
             tilt_accel_max_rad_s2=v["tilt_accel_max"], tilt_max_rad=v["tilt_max"],
             rot_wn_rad_s=v["rot_wn"], rot_zeta=v["rot_zeta"])
     else:
+        from cueing.ssc import SSCParams
+
         params = SSCParams(
             trans_gain=v["trans_gain"], trans_scale=v["trans_scale"], trans_hp_wn_rad_s=v["trans_hp_wn"],
             trans_hp_zeta=v["trans_hp_zeta"], washout_wn_rad_s=v["washout_wn"], washout_zeta=v["washout_zeta"],

@@ -46,7 +46,7 @@ from yterm_gen.parallel import TaskRunner
 from yterm_gen.platform import Platform
 from yterm_gen.servo.model import CardGains, drive_forces, torque_limit
 from yterm_gen.servo.platform_sim import ServoPlatform
-from yterm_gen.tables import CsvFile, check_time, csv_file, no_negative_zero, read_table
+from yterm_gen.tables import CsvFile, check_time, csv_file, json_ready, no_negative_zero, read_table
 from yterm_gen.trajectories import POSE_HEADERS
 
 FloatArray = NDArray[np.float64]
@@ -657,17 +657,6 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         "comparison": rows,
         "objective_comparison": ranking,
     })
-
-
-def json_ready(value: Any) -> Any:
-    """A copy with every NaN or infinite float replaced by None (valid JSON, ``null``)."""
-    if isinstance(value, float):
-        return value if np.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_ready(v) for v in value]
-    return value
 
 
 def pose_csv(res: AlgorithmResult) -> CsvFile:

@@ -443,6 +443,17 @@ def _fixed_point(values: NDArray[Any], fmt: str) -> NDArray[np.uint8] | None:
     return chars
 
 
+def json_ready(value: Any) -> Any:
+    """A copy with every NaN or infinite float replaced by None (valid JSON, ``null``)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    return value
+
+
 def no_negative_zero(text: str) -> str:
     """A formatted number that rounded to zero, without its minus sign ("-0.0" reads as a value)."""
     if text.startswith("-") and not any(c in "123456789" for c in text.split("e")[0]):

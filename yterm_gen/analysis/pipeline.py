@@ -343,7 +343,7 @@ def comparison(a: RunAnalysis, b: RunAnalysis) -> list[dict[str, Any]]:
 
 def summary(results: list[RunAnalysis], cutoff_hz: float) -> dict[str, Any]:
     """The whole summary.json document (docs/analyze.md)."""
-    from yterm_gen.simulate import json_ready
+    from yterm_gen.tables import json_ready
 
     doc = {"schema": "ytgen-analyze/1", "cutoff_hz": cutoff_hz, "runs": [run_summary(r) for r in results],
            "comparison": comparison(results[0], results[1]) if len(results) == 2 else []}
