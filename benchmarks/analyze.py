@@ -7,7 +7,8 @@ with 8 channels (three accelerometers, two gyros, the sync line and two spare ch
 and the DAQ are synthesised from the manifest's command with a following error of three samples of
 lag plus encoder noise, and a card clock 2.4 % fast; the emulator is not used (it would take
 twenty seconds to run ten minutes). What is timed: reading the folder, every analysis step, and
-writing summary.json, the CSVs and index.html.
+writing summary.json, the CSVs and index.html, with ytgen's bytecode cached as an installed
+wheel has it.
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ from yterm_gen.manifest import manifest_json, side_files
 from yterm_gen.platform import load_platform
 from yterm_gen.resources import default_platform_path, resource_dir
 from yterm_gen.simulate import motion_csv
+
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's names must not shadow the packages
+from timing import bytecode_cached
 
 DRIFT = 0.024
 
@@ -94,6 +98,7 @@ def main() -> None:
 
     from yterm_gen.cli import main as cli
 
+    bytecode_cached()
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
         run.mkdir()

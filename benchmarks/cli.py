@@ -1,7 +1,7 @@
 """Command-line start-up. Prints ``BENCH <name> <value> <unit>`` lines.
 
 ``ytgen --help`` as a whole process, the best of five (target 0.1 s): the commands import what
-they use when they run.
+they use when they run. ytgen's bytecode is cached first, as an installed wheel has it.
 """
 
 from __future__ import annotations
@@ -9,9 +9,14 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+sys.path.append(str(Path(__file__).resolve().parent))
+from timing import bytecode_cached
 
 
 def main() -> None:
+    bytecode_cached()
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
