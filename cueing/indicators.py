@@ -149,7 +149,8 @@ def _delay(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, max_lag_s: float) 
         return float("nan")
     max_lag = int(min(max_lag_s / dt_s, a.size - 1))
     n = a.size
-    size = 1 << int(np.ceil(np.log2(2 * n)))
+    # Linear correlation at lags up to max_lag needs n + max_lag points, not 2 n, of zero padding.
+    size = 1 << int(np.ceil(np.log2(n + max_lag + 1)))
     xc = np.fft.irfft(np.fft.rfft(b, size) * np.conj(np.fft.rfft(a, size)), size)
     lags = np.concatenate([np.arange(0, max_lag + 1), np.arange(-max_lag, 0)])
     vals = np.concatenate([xc[: max_lag + 1], xc[size - max_lag :]])

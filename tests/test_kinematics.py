@@ -172,3 +172,27 @@ def test_fk_rejects_bad_lengths(platform: Platform) -> None:
         forward_kinematics(np.full((2, 6), np.nan), platform.geometry)
     with pytest.raises(ValueError, match="shape"):
         forward_kinematics(np.ones((2, 5)), platform.geometry)
+
+
+def test_near_singular_decides_as_the_exact_condition_number_does() -> None:
+    from kinematics.ik import _inverse_frobenius_sq, condition_2norm, near_singular
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    U, _, Vt = np.linalg.svd(rng.normal(size=(n, 6, 6)))
+    # Condition numbers from 10 to 1e6, a tenth of them within 1e-6 of the threshold either side.
+    cond = 10.0 ** rng.uniform(1.0, 6.0, n)
+    cond[: n // 10] = 1000.0 * (1.0 + rng.uniform(-1e-6, 1e-6, n // 10))
+    sv = np.ones((n, 6))
+    sv[:, 1:5] = rng.uniform(0.2, 1.0, (n, 4))
+    sv[:, 5] = 1.0 / cond
+    A = U @ (sv[:, :, None] * Vt)
+    A[7] = 0.0                      # all zero
+    A[8, :, 2] = A[8, :, 3]         # two equal columns: singular
+    flags = near_singular(A, 1000.0)
+    np.testing.assert_array_equal(flags, condition_2norm(A) > 1000.0)
+    assert flags[7] and flags[8] and 0 < flags.sum() < n
+    well = cond < 1e4
+    well[[7, 8]] = False
+    inv = np.linalg.inv(A[well])
+    np.testing.assert_allclose(_inverse_frobenius_sq(A[well]), np.einsum("nij,nij->n", inv, inv), rtol=1e-8)
