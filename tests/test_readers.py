@@ -165,3 +165,18 @@ def test_card_log_with_and_without_host_times(tmp_path: Path) -> None:
     capture.write_text("L 00001000 -000005 000003\nL 00001102 -000004 000003\n")
     parsed = read_card_log(capture, cols)
     assert parsed.host_s is None and parsed.values.shape == (2, 2)
+
+
+def test_a_second_segment_is_left_out_and_said(lvm_dir: Path, tmp_path: Path) -> None:
+    # short.lvm with a second segment (its own header, then rows) after the first's ten rows,
+    # and a comment that holds the segment marks mid-line, which opens nothing.
+    lines = (lvm_dir / "short.lvm").read_bytes().decode("cp1252").splitlines()
+    first = next(i for i, ln in enumerate(lines) if ln.startswith("X_Value")) + 1
+    lines[first + 2] += "\tChannels ***End_of_Header*** noted"
+    seg = lines[lines.index("Channels\t2\t\t"):first]
+    text = "\n".join(lines + seg + ["\t9,0\t9,0"] * 3) + "\n"
+    (tmp_path / "two.lvm").write_bytes(text.encode("cp1252"))
+    t = read_lvm(tmp_path / "two.lvm")
+    assert t.data.shape == (10, 2) and t.data[-1].tolist() == [0.680572, 1.212775]
+    assert t.comments[2] == "Channels ***End_of_Header*** noted"
+    assert any(f"more segments follow line {first + 11}" in w for w in t.warnings), t.warnings
