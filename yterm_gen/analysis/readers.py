@@ -184,7 +184,7 @@ def read_lvm(path: Path) -> DaqTable:
 
     The reader follows NI's format description and matches the reference reader ``lvm_read`` on
     its own test files (``tests/test_readers.py``). It is written here for speed: a 10-minute,
-    1 kHz, 8-channel file (46 MB) reads in 0.33-0.36 s against lvm_read's 2.1-2.2 s, the same values
+    1 kHz, 8-channel file (46 MB) reads in 0.25-0.29 s against lvm_read's 2.1-2.2 s, the same values
     (``benchmarks/analyze.py`` prints both), and it keeps non-UTF-8 names whole. Text is
     UTF-8, else Windows-1252. Empty fields (LabVIEW writes them for a channel with fewer samples)
     are filled from their neighbours, or the channel is left out when it has none; rows with
