@@ -444,13 +444,16 @@ def _fixed_point(values: NDArray[Any], fmt: str) -> NDArray[np.uint8] | None:
 
 
 def json_ready(value: Any) -> Any:
-    """A copy with every NaN or infinite float replaced by None (valid JSON, ``null``)."""
+    """A copy with every NaN or infinite float replaced by None (valid JSON, ``null``) and numpy's
+    booleans made Python's."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
         return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [json_ready(v) for v in value]
+    if isinstance(value, np.bool_):
+        return bool(value)
     return value
 
 

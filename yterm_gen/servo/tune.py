@@ -25,6 +25,7 @@ from yterm_gen.servo.robust import (
     search_gains,
     time_domain_check,
 )
+from yterm_gen.tables import json_ready
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,7 @@ def run_tune(platform: Platform, profile: CardProfile, req: TuneRequest,
     lines = _terminal(given, chosen_a, searched, variants, checks, req, params) + readings_lines(readings)
     lines += [f"warning: {w}" for w in warnings]
     report = _report(summary, given, chosen_a, checks, req, params)
-    return {"gains.toml": gains_toml, "summary.json": json.dumps(_clean(summary), indent=2, sort_keys=True) + "\n",
+    return {"gains.toml": gains_toml, "summary.json": json.dumps(json_ready(summary), indent=2, sort_keys=True) + "\n",
             "report.html": report, "lines": lines, "summary": summary}
 
 
@@ -236,18 +237,6 @@ def readings_lines(readings: list[dict[str, Any]]) -> list[str]:
     else:
         out.append("  no reading reproduces it")
     return out
-
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float):
-        return v if np.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_clean(x) for x in v]
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 def _gains_toml(g: CardGains, a: Assessment, req: TuneRequest, params: AxisParameters) -> str:
