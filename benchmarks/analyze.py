@@ -14,7 +14,6 @@ wheel has it.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,7 +41,7 @@ from yterm_gen.resources import default_platform_path, resource_dir
 from yterm_gen.simulate import motion_csv
 
 sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's names must not shadow the packages
-from timing import bytecode_cached
+from timing import bytecode_cached, ytgen_process_times
 
 DRIFT = 0.024
 
@@ -114,15 +113,8 @@ def main() -> None:
             raise SystemExit(result.output)
         doc = json.loads((Path(tmp) / "report" / "summary.json").read_text())["runs"][0]
         print(f"BENCH analyze_10min_seconds {elapsed:.3f} s  # in process; the analysis modules are imported inside the timing")
-        times = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "yterm_gen", "analyze", str(run), "-o", str(Path(tmp) / "report2")],
-                                  capture_output=True, text=True, check=False)
-            times.append(time.perf_counter() - t0)
-            if proc.returncode != 0:
-                raise SystemExit(proc.stderr)
-        print(f"BENCH analyze_10min_process_seconds {min(times):.3f} s  # best of 3 (median {sorted(times)[1]:.3f} s); "
+        times = ytgen_process_times(["analyze", str(run), "-o", str(Path(tmp) / "report2")], 3)
+        print(f"BENCH analyze_10min_process_seconds {times[0]:.3f} s  # best of 3 (median {times[1]:.3f} s); "
               "target 2.5 s, as a user runs it")
         size = (run / "manifest.json").stat().st_size / 1e6
         print(f"BENCH analyze_manifest_size {size:.2f} MB  # the cueing reference in its .npy side file")

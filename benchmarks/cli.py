@@ -6,23 +6,17 @@ they use when they run. ytgen's bytecode is cached first, as an installed wheel 
 
 from __future__ import annotations
 
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 sys.path.append(str(Path(__file__).resolve().parent))
-from timing import bytecode_cached
+from timing import bytecode_cached, ytgen_process_times
 
 
 def main() -> None:
     bytecode_cached()
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "yterm_gen", "--help"], capture_output=True, check=True)
-        times.append(time.perf_counter() - t0)
-    print(f"BENCH cli_help_seconds {min(times):.3f} s  # median {sorted(times)[2]:.3f}")
+    times = ytgen_process_times(["--help"], 5)
+    print(f"BENCH cli_help_seconds {times[0]:.3f} s  # median {times[2]:.3f}")
 
 
 if __name__ == "__main__":

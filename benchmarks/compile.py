@@ -29,6 +29,9 @@ from yterm_gen.compiler.build import CompileOptions, compile_file
 from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
+sys.path.append(str(Path(__file__).resolve().parent))  # last: this folder's names must not shadow the packages
+from timing import ytgen_process_times
+
 
 def lines_of(result: object) -> int:
     return result.manifest["program"]["lines"]  # type: ignore[attr-defined]
@@ -36,13 +39,8 @@ def lines_of(result: object) -> int:
 
 def main() -> None:
     combined = data_path("motions", "combined.csv")
-    best = float("inf")
     with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(3):
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "yterm_gen", "compile", str(combined), "-o", tmp],
-                           check=True, capture_output=True)
-            best = min(best, time.perf_counter() - t0)
+        best = ytgen_process_times(["compile", str(combined), "-o", tmp], 3)[0]
     print(f"BENCH compile_combined_process_seconds {best:.3f} s")
 
     opts = CompileOptions(default_platform_path(), default_card_path(), default_gains_path(), resource_dir("templates"))

@@ -33,3 +33,19 @@ def bytecode_cached() -> None:
         spec = importlib.util.find_spec(name)
         if spec is not None and spec.origin is not None:
             compileall.compile_dir(str(Path(spec.origin).parent), quiet=1)
+
+
+def ytgen_process_times(args: list[str], repeats: int) -> list[float]:
+    """Wall times [s] of ``python -m yterm_gen ARGS`` run ``repeats`` times as a process, sorted
+    (the first is the best); a run that fails ends the benchmark with its error output."""
+    import subprocess
+    import sys
+
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, check=False)
+        times.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            raise SystemExit(proc.stderr)
+    return sorted(times)

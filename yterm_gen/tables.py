@@ -406,11 +406,10 @@ def _fixed_point(values: NDArray[Any], fmt: str) -> NDArray[np.uint8] | None:
         decimals, negative, scaled = 0, values < 0, np.abs(values.astype(np.int64))
     elif m is not None and values.dtype == np.float64:
         decimals = int(m.group(1))
-        x = values * 10.0**decimals
-        if not np.isfinite(x).all() or np.abs(x).max() >= _FIXED_LIMIT:
+        ax = np.abs(values * 10.0**decimals)
+        if not np.isfinite(ax).all() or ax.max() >= _FIXED_LIMIT:
             return None
         negative = np.signbit(values)
-        ax = np.abs(x)
         nearest = np.rint(ax)
         scaled = nearest.astype(np.int64)
         tie = np.flatnonzero(np.abs(ax - nearest) >= 0.5 - ax * 2.0**-50)
