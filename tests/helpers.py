@@ -216,10 +216,11 @@ def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1
     text = "".join((f"{0.05 * i:.3f}\t{ln}\n" if stamped else f"{ln}\n") for i, ln in enumerate(lines) if ln)
     (folder / "card.log").write_text(text)
     if res.manifest["logging"]["strategy"] in ("arrays", "record"):
+        from yterm_gen.compiler.plan import logged_torque_unit
         from yterm_gen.link.run import _collect_arrays
 
-        (folder / "arrays.csv").write_text(_collect_arrays(c, res.manifest["logging"],
-                                                            res.manifest["card_profile"]["torque_unit"]))
+        log_m = res.manifest["logging"]
+        (folder / "arrays.csv").write_text(_collect_arrays(c, log_m, logged_torque_unit(log_m, res.manifest["card_profile"])))
     from yterm_gen.manifest import manifest_json, side_files
 
     (folder / "manifest.json").write_text(manifest_json(res.manifest))
@@ -256,3 +257,12 @@ def assert_opens_anywhere(path) -> None:  # type: ignore[no-untyped-def]
         assert doc["@context"] == "http://www.w3.org/ns/csvw" and doc["url"] == path.name
         assert [c["titles"] for c in doc["tableSchema"]["columns"]] == header
         assert all(isinstance(n, str) and n for n in doc["rdfs:comment"])
+
+
+def run_cli(*args: str):  # type: ignore[no-untyped-def]
+    """``python -m yterm_gen ARGS`` as a process, as a user runs it; the completed process."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=300,
+                          check=False)

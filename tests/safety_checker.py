@@ -147,7 +147,7 @@ def rebuild(text: str, lim: Limits) -> Report:
             break
         s = stmts[pc]
         name, args = s[:2], s[2:].strip()
-        if s.startswith('MG "YTGEN DONE"'):
+        if s.startswith("MG") and '"YTGEN DONE"' in s:
             break
         if s.startswith(("#", "JP #NOHOME", "JP #NOSERVO", "JP #HFAIL")):
             pass  # labels, and the refusals (taken as passing)

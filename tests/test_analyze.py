@@ -444,4 +444,4 @@ def test_a_jump_in_the_imu_record_is_flagged(tm1_run, tmp_path: Path) -> None:  
     assert code == 0, out
     warnings = json.loads((tmp_path / "a" / "summary.json").read_text())["runs"][0]["warnings"]
     jump = [w for w in warnings if "IMU specific_force_x: 2 jumps" in w]
-    assert jump and re.search(r"largest [+-]2 m/s\^2 at \d+\.\d{3} s", jump[0]), warnings
+    assert jump and re.search(r"largest [+-]2(\.\d)? m/s\^2 at \d+\.\d{3} s", jump[0]), warnings

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import run_on_emulator
+from helpers import run_cli, run_on_emulator
 
 from yterm_gen.analysis.readers import read_card_log
 from yterm_gen.platform import load_platform
@@ -113,7 +113,7 @@ def test_a_stop_after_the_run_finds_the_platform_parked() -> None:
     model, c, _res = run_on_emulator("tm1.csv")
     assert 0 in model.threads  # thread 0 stays, so automatic subroutines still run on this generation
     c.unsolicited.clear()
-    c.send("YSTN=0;XQ #YSTOP,0")  # what the host sends to stop
+    c.send("HX 0;ST ABCDEF;YSTN=0;XQ #YSTOP,0")  # what the host sends to stop
     for _ in range(20):
         model.tick(0.05)
         c.poll(0.0)
@@ -141,3 +141,15 @@ def test_emulate_command_starts_in_the_state_asked(state: str, register: float) 
     finally:
         proc.terminate()
         proc.communicate(timeout=10)
+
+
+def test_a_card_whose_limit_switches_trip_at_the_stops_gets_no_program(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Every landing and the homing probe would be refused (TC 22) there: refused at compile time, naming it."""
+    from yterm_gen.card import default_card_path
+
+    card = tmp_path / "card.toml"
+    card.write_text(default_card_path().read_text().replace(
+        'limit_switch_at_stop = { value = false, status = "assumed"', 'limit_switch_at_stop = { value = true, status = "measured"'))
+    proc = run_cli("compile", "--homing", "--card", str(card), "-o", str(tmp_path / "b"))
+    assert proc.returncode != 0 and "limit switch trips at the lower stops" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "b").exists()

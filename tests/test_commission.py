@@ -24,8 +24,10 @@ CARDS = {
               "servo.sample_period": 0.001, "behaviour.redimension": "refuse", "behaviour.bg_in_contour": False,
               "behaviour.contour_starved": "error42", "behaviour.contour_full": "refuse",
               "contour.buffer_segments": 2, "behaviour.handlers_need_thread0": False, "program.lines": 500,
-              "program.line_chars": 70, "program.labels": 100, "program.name_chars": 8,
-              "behaviour.dl_keeps_variables": False, "behaviour.xq_restarts_thread": False},
+              "program.line_chars": 70, "program.labels": 100, "program.name_chars": 7,
+              "behaviour.dl_keeps_variables": False, "behaviour.xq_restarts_thread": True,
+              "arithmetic.overflow": "saturate", "behaviour.st_ends_contour": False, "behaviour.dt_applies": "play",
+              "format.record_torque_full_scale": 8097},
 }
 
 
@@ -70,7 +72,8 @@ def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> No
                 "behaviour.bg_in_contour", "behaviour.contour_starved", "behaviour.contour_full",
                 "contour.buffer_segments", "behaviour.handlers_need_thread0", "program.lines", "program.line_chars",
                 "program.labels", "program.name_chars", "behaviour.dl_keeps_variables",
-                "behaviour.xq_restarts_thread"]
+                "behaviour.xq_restarts_thread", "arithmetic.overflow", "behaviour.st_ends_contour",
+                "behaviour.dt_applies", "format.record_torque_full_scale", "behaviour.limit_switch_at_stop"]
     for key in modelled:
         assert written.limit(key).status == "measured", (key, report)
         assert written[key] == truth[key], (key, written[key], truth[key], report)

@@ -17,10 +17,12 @@ from yterm_gen.card import default_card_path, load_card_profile
 from yterm_gen.cli import main
 from yterm_gen.compiler.build import CompileOptions, compile_file
 from yterm_gen.compiler.gains import default_gains_path
+from yterm_gen.compiler.park import register_spans
 from yterm_gen.compiler.segment import segment_adaptive, segment_fixed
 from yterm_gen.dmc import parse_program
 from yterm_gen.dmc.lint import lint
 from yterm_gen.errors import InputError
+from yterm_gen.platform import load_platform
 from yterm_gen.resources import data_path, default_platform_path, resource_dir
 
 PROFILE = load_card_profile(default_card_path())
@@ -53,7 +55,7 @@ def _increments(text: str) -> np.ndarray:
 
 def test_compiled_program_passes_the_card_check(combined: object) -> None:
     text = combined.files["combined.dmc"].decode("ascii")  # type: ignore[attr-defined]
-    assert lint(text, PROFILE) == []
+    assert lint(text, PROFILE, registers=register_spans(load_platform(default_platform_path()))) == []
     assert "\n" not in text and text.endswith("\r") and "\\" not in text and "'" not in text
     assert text == text.upper().replace("YTGEN", "YTGEN")  # no lower case anywhere
     lines = text.split("\r")[:-1]
@@ -82,16 +84,16 @@ def test_program_structure_and_protections(combined: object) -> None:
     i_wait = text.index("\r#CEND\rJP #CEND,_BGA|_BGB|_BGC|_BGD|_BGE|_BGF\r", i_end)
     zone = ",".join(str(v) for v in combined.manifest["park"]["zone_top"])  # type: ignore[attr-defined]
     assert i_sb < i_cm < i_end < i_wait < text.index("CB 1;CB 2\r", i_end) < text.index(f"\rPA {zone}\r", i_wait)
-    assert text.index(f"\rPA {zone}\r", i_wait) < text.index("\rJS #YLAND\r", i_wait) < text.index('MG "YTGEN DONE"')
+    assert text.index(f"\rPA {zone}\r", i_wait) < text.index("\rJS #YLAND\r", i_wait) < text.index('MG {^13}{^10}"YTGEN DONE"')
     # The wait covers the last segment (the contour buffer holds one), counted in servo samples.
     last = 1 << combined.manifest["contour"]["segment_exponents"][-1]  # type: ignore[attr-defined]
     assert f"\rWT {last + 2}\r" in text
     # Log lines: an explicit space before every value (MG prints arguments back to back); time
     # relative to the log's start; torque in volts to 0.1 mV.
-    assert 'MG "L"," ",TIME-YT0{F8.0}{N}' in text and "YT0=TIME" in text
+    assert 'MG "L"," ",{F8.0}TIME-YT0{N}' in text and "YT0=TIME" in text
     assert 'MG " ",_TTA{F1.4}," ",_TTB{F1.4}," ",_TTC{F1.4}{N}' in text
     # What CW changed is restored before the program stops; thread 0 stays to catch faults.
-    assert "\rCW 1;CW ,1\r" in text and 'MG "YTGEN DONE"\rCW 2;CW ,0\r#PARKED\rWT 100\rJP #PARKED\r' in text
+    assert "\rCW 1;CW ,1\r" in text and 'MG {^13}{^10}"YTGEN DONE"\rCW 2;CW ,0\r#PARKED\rWT 100\rJP #PARKED\r' in text
     # Handlers never return into the contour and never end thread 0: they all take #YSTOP, which
     # stops with the servos on and lands on the park before a motor goes off.
     for label in ("#POSERR", "#LIMSWI", "#CMDERR"):
@@ -99,11 +101,20 @@ def test_program_structure_and_protections(combined: object) -> None:
         assert body[1].startswith("MG ") and body[2:4] == ["ZS", "JP #YSTOP"]
     stop = text[text.index("\r#YSTOP\r"):text.index("\r#YLIFT\r")]
     assert "ST ABCDEF" in stop and "JS #YLAND" in stop and "\rMO " not in stop
+    # The limits are widened to the park before the descent moves anything (a leg past BL moves).
+    park_fl = text[text.index("\r#YLAND\r"):].split("\r")[2]
+    assert park_fl.startswith("FL ") and stop.index("\r" + park_fl + "\r") < stop.index("\rBG ABCDEF\r")
     land = text[text.index("\r#YLAND\r"):].split("\r#YHOLD\r")[0]
     assert land.index("JP #YHOLD,@ABS[_TPA") < land.index("MO ABCDEF")  # off only when resting on the stops
+    # The legs go down onto their stops with the full torque limit, and press at the homing one.
+    park = ",".join(str(v) for v in combined.manifest["park"]["park"])  # type: ignore[attr-defined]
+    target = ",".join(str(v) for v in combined.manifest["park"]["land_target"])  # type: ignore[attr-defined]
+    assert land.index(f"\rPA {park}\r") < land.index("\rTL 3,3,3,3,3,3\r") < land.index(f"\rPA {target}\r")
+    # The watchdog halts thread 0 before starting the stop there (XQ on a running thread is undocumented).
+    assert "\rHX 0\rXQ #YSTOP,0\r" in text[text.index("\r#YWDOG\r"):]
     # Accelerations are multiples of the card's 1024 counts/s^2 resolution, at least 1024.
     for line in text.split("\r"):
-        if line.startswith(("AC ", "DC ")):
+        if line.startswith(("AC ", "DC ")) and not line.startswith(("AC YS", "DC YS")):
             assert all(int(v) % 1024 == 0 and int(v) >= 1024 for v in line[3:].split(","))
     # Every axis is checked on its park, and the homed flag, before anything moves.
     assert text.count("JP #NOHOME,@ABS[_TP") == 6 and "JP #NOHOME,YHOMED<>" in text
@@ -323,7 +334,7 @@ def test_check_command(tmp_path: Path, combined: object) -> None:
     code, text = run("check", str(bad))
     assert code == 1 and "lower-case" in text and "label-undefined" in text and "precedence" in text
     warn = tmp_path / "warn.dmc"
-    warn.write_text("#A\rN=A+B*C\rEN\r")
+    warn.write_text("#A\rA=1;B=2;C=3\rN=A+B*C\rEN\r")
     assert run("check", str(warn))[0] == 0
     assert run("check", str(warn), "--strict")[0] == 1
 
@@ -358,7 +369,8 @@ def test_arrays_strategy_when_inline_does_not_fit(tmp_path: Path) -> None:
     rows = np.array([[int(v) for v in ln.split(",")] for ln in data[1:]])
     targets = np.array(m["contour"]["boundary_counts"])
     np.testing.assert_array_equal(targets[0] + np.cumsum(rows[:, 2:], axis=0), targets[1:])
-    assert lint(program, load_card_profile(card), ("QT", "QS", "QA", "QB", "QC", "QD", "QE", "QF")) == []
+    registers = register_spans(load_platform(default_platform_path()))
+    assert lint(program, load_card_profile(card), ("QT", "QS", "QA", "QB", "QC", "QD", "QE", "QF"), registers) == []
     assert lint(program, load_card_profile(card))  # without the declaration the arrays are undimensioned
     assert program.index("YV=QT[YK-1]") < program.index("JS #YLIFT")  # data checked before any motion
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from yterm_gen.card import default_card_path, load_card_profile
 from yterm_gen.compiler.build import CompileOptions, compile_file
@@ -26,12 +27,6 @@ from yterm_gen.platform import load_platform
 from yterm_gen.resources import data_path, default_platform_path
 from yterm_gen.servo.identify import IdentifyError, identify
 from yterm_gen.servo.model import amplifier_torque_per_volt, axis_parameters
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=300,
-                          check=False)
-
 
 HIDDEN_A = """schema = "ytgen-servo/1"
 platform = "colivri"

@@ -265,7 +265,7 @@ def test_run_collects_logged_arrays(tmp_path, log: str, strategy: str) -> None: 
     from click.testing import CliRunner
 
     from yterm_gen.cli import main
-    from yterm_gen.link.run import run_program
+    from yterm_gen.link.run import read_back, run_program
 
     card_file = tmp_path / "card.toml"
     card_file.write_text(default_card_path().read_text().replace("record_arrays = { value = 4,",
@@ -278,6 +278,10 @@ def test_run_collects_logged_arrays(tmp_path, log: str, strategy: str) -> None: 
     upload(c, (build / "surge-step.dmc").read_text(), park=json.loads((build / "surge-step.manifest.json").read_text())["park"])
     out = run_program(c, build / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), timeout_s=60.0)
     assert out["status"] == "done", out["run"]
+    # The arrays are read back apart, once the run's record could be written.
+    assert out["arrays.csv"] is None and out["run"]["readback"] == "pending"
+    read_back(c, out, clock=_clock(c))
+    assert out["run"]["readback"] == "done"
     lines = out["arrays.csv"].splitlines()
     header = lines[0].split(",")
     assert "err_A (counts)" in header and len(lines) > 100
@@ -456,7 +460,7 @@ def test_ctrl_c_during_the_run_stops_lowers_and_parks(tmp_path) -> None:  # type
     out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c), progress=interrupt,
                       timeout_s=60.0)
     assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGINT"
-    assert out["run"]["stop"] == ["sent ST, XQ #YSTOP,0", "the card reports YTGEN PARKED",
+    assert out["run"]["stop"] == ["sent HX 0, ST, XQ #YSTOP,0: accepted", "the card reports YTGEN PARKED",
                                   "no axis moving; every leg on its park; motors off"]
     assert parked(model, res.manifest["park"]) and not model.contour_axes
     # The way down is slow: after the stop no leg moved faster than the descent speed allows.

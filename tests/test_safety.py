@@ -286,7 +286,7 @@ def test_a_stop_on_an_unhomed_card_holds_instead_of_moving(surge) -> None:  # ty
     before = _true(model)
     upload(c, surge.files["surge-step.dmc"].decode("ascii"), park=surge.manifest["park"])
     c.send("SH ABCDEF")
-    c.send("YSTN=0;XQ #YSTOP,0")
+    c.send("HX 0;ST ABCDEF;YSTN=0;XQ #YSTOP,0")
     assert run_until(model, c, [b"YTGEN HOLDING", b"YTGEN PARKED"], seconds=10.0) == b"YTGEN HOLDING"
     model.tick(0.5)
     assert np.abs(_true(model) - before).max() < 2.0 and all(model.axes[a].servo_on for a in "ABCDEF")

@@ -74,7 +74,7 @@ def test_streamed_program_keeps_only_the_resident_part(streamed: Any, tmp_path: 
     assert data["strategy"] == "stream" and data["file"] == "tm1.contour.csv"
     program = streamed.files["tm1.dmc"].decode()
     assert "CD " not in program.replace("DT 0;CD ", "")  # no contour record in the program
-    assert 'MG "YTGEN FEED"' in program and "JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)" in program
+    assert 'MG {^13}{^10}"YTGEN FEED"' in program and "JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)" in program
     records = list(records_from_manifest(man, _write(streamed, tmp_path)))
     assert len(records) == data["count"] == len(man["contour"]["segment_exponents"])
     assert records[0].line.startswith("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256")  # the rest first

@@ -39,6 +39,44 @@ def test_layering(pkg: str) -> None:
             assert top not in ALLOWED or top == pkg or top in ALLOWED[pkg], (path, top)
 
 
+def _modules_imported(path: Path) -> set[str]:
+    """Every ytgen module a file imports, at its top or inside a function."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("yterm_gen"):
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("yterm_gen")}
+    return out
+
+
+def test_no_import_circles_inside_yterm_gen() -> None:
+    """No module reaches, by any chain of imports (lazy ones included), back to itself; the servo
+    models (the platform's load among them) sit below the emulator that uses them."""
+    base = PACKAGES["yterm_gen"]
+    graph: dict[str, set[str]] = {}
+    for path in base.rglob("*.py"):
+        rel = path.relative_to(base.parent).with_suffix("")
+        name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        graph[name] = {m for m in _modules_imported(path) if m != name}
+
+    def reach(start: str) -> set[str]:
+        seen, todo = set(), [start]
+        while todo:
+            for nxt in graph.get(todo.pop(), ()):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+    for name in ("yterm_gen.emulator.interpreter", "yterm_gen.emulator.model", "yterm_gen.servo.load",
+                 "yterm_gen.servo.platform_sim", "yterm_gen.dmc.lint", "yterm_gen.dmc.ranges"):
+        assert name not in reach(name), name
+    for name in graph:
+        if name.startswith("yterm_gen.servo"):
+            assert not any(m.startswith("yterm_gen.emulator") for m in reach(name)), name
+
+
 @pytest.mark.parametrize("pkg", ["kinematics", "cueing"])
 def test_pure_libraries_do_no_io(pkg: str) -> None:
     banned = re.compile(r"\b(open\(|print\(|read_text|write_text|serial|click|tomllib)")

@@ -26,7 +26,9 @@ SCHEMA_ID = "ytgen-card/1"
 # section -> key -> (type, positive)
 FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "program": {"lines": (int, True), "line_chars": (int, True), "labels": (int, True), "label_chars": (int, True),
-                "name_chars": (int, True), "variables": (int, True), "threads": (int, True)},
+                "name_chars": (int, True), "command_chars": (int, True), "variables": (int, True),
+                "threads": (int, True)},
+    "arithmetic": {"integer_bits": (int, True), "fraction_bits": (int, True), "overflow": (str, False)},
     "arrays": {"count": (int, True), "elements": (int, True), "record_arrays": (int, True),
                "record_exponent_min": (int, True), "record_exponent_max": (int, True)},
     "contour": {"dt_min": (int, True), "dt_max": (int, True), "increment_max": (int, True),
@@ -43,14 +45,15 @@ FIELDS: dict[str, dict[str, tuple[type, bool]]] = {
     "format": {"sign_space": (bool, False), "mg_separator": (str, False), "mg_decimals": (int, False),
                "position_digits": (int, True), "variable_digits": (int, True), "variable_decimals": (int, False),
                "tell_separator": (str, False), "ls_number_width": (int, False), "ls_first_line": (int, False),
-               "torque_unit": (str, False)},
+               "torque_unit": (str, False), "record_torque_full_scale": (int, True), "qu_end": (str, False)},
     "ranges": {"speed_max": (float, True), "accel_min": (float, True), "accel_max": (float, True),
                "accel_resolution": (float, True)},
     "behaviour": {"contour_starved": (str, False), "contour_full": (str, False), "bg_in_contour": (bool, False),
                   "handlers_need_thread0": (bool, False), "redimension": (str, False), "echo_default": (bool, False),
                   "stop_in_contour": (str, False), "xq_restarts_thread": (bool, False),
                   "dl_keeps_variables": (bool, False), "record_after_update": (bool, False),
-                  "dt_applies": (str, False)},
+                  "dt_applies": (str, False), "st_ends_contour": (bool, False), "da_undefined": (str, False),
+                  "limit_switch_at_stop": (bool, False)},
 }
 
 #: Values a text fact may take (the emulator models each; commissioning tells them apart).
@@ -61,6 +64,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour.redimension": ("replace", "refuse"),
     "behaviour.stop_in_contour": ("decelerate", "immediate"),
     "behaviour.dt_applies": ("record", "play"),
+    "behaviour.da_undefined": ("accepted", "refused"),
+    "arithmetic.overflow": ("wrap", "saturate", "error"),
 }
 
 #: Facts the program's safety or its logged data depend on: ``ytgen compile`` names the ones a
@@ -68,7 +73,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
 SAFETY_FACTS = ("servo.sample_period", "timing.time_ticks_per_sample", "format.torque_unit",
                 "behaviour.contour_starved", "behaviour.bg_in_contour", "behaviour.handlers_need_thread0",
                 "contour.buffer_segments", "ranges.accel_min", "ranges.accel_resolution", "servo.gain_scale",
-                "behaviour.stop_in_contour", "behaviour.xq_restarts_thread", "behaviour.dl_keeps_variables")
+                "behaviour.stop_in_contour", "behaviour.dl_keeps_variables", "behaviour.dt_applies",
+                "behaviour.st_ends_contour", "format.record_torque_full_scale", "behaviour.limit_switch_at_stop")
 
 
 @dataclass(frozen=True)
@@ -210,6 +216,8 @@ def load_card_profile(path: Path) -> CardProfile:
             entries[name] = Limit(float(value) if kind is float else value, status, str(item.get("source", "")))
     if entries["contour.dt_min"].value > entries["contour.dt_max"].value:
         raise ConfigError(f"{path}: contour.dt_min exceeds contour.dt_max")
+    if entries["arithmetic.integer_bits"].value != 32 or entries["arithmetic.fraction_bits"].value != 16:
+        raise ConfigError(f"{path}: arithmetic.integer_bits and fraction_bits other than 32 and 16 are not modelled")
     if len(entries["servo.axes"].value) < 6:
         raise ConfigError(f"{path}: key 'servo.axes' must name at least 6 axes")
     if not 0 < entries["serial.utilisation_max"].value <= 1:

@@ -37,6 +37,7 @@ from yterm_gen.analysis.motion import (
     poses_head_motion,
 )
 from yterm_gen.analysis.readers import CardLog, DaqTable, read_card_arrays, read_card_log, read_daq
+from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.daq_config import DaqSetup
 from yterm_gen.errors import InputError
 from yterm_gen.platform import Platform
@@ -170,7 +171,8 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
     logging = man["logging"]
     if logging.get("strategy") in ("arrays", "record"):
         log = read_card_arrays(folder / "arrays.csv", logging, ticks_per_sample(man),
-                               float(man["card_profile"]["sample_period_s"]), man["card_profile"]["torque_unit"])
+                               float(man["card_profile"]["sample_period_s"]),
+                               logged_torque_unit(logging, man["card_profile"]))
         if log.corrupted:
             warnings.append(f"arrays.csv: {log.corrupted} unusable rows skipped")
     else:

@@ -189,11 +189,13 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
     from yterm_gen.link.run import (
         expected_duration,
         load_manifest,
+        read_back,
+        run_json,
         run_program,
         stop_signals,
         write_run_files,
     )
-    from yterm_gen.tables import check_output_folder, staged_outputs
+    from yterm_gen.tables import atomic_write, check_output_folder, staged_outputs
 
     doc, _, _ = load_manifest(manifest)
     check_output_folder(output)
@@ -203,21 +205,31 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
         return yes or click.confirm(f"Start {doc['name']} ({expected_duration(doc):.1f} s of motion) now?",
                                     default=False)
 
-    with client, click.progressbar(length=1000, label="run") as bar:
-        state = [0]
-
-        def progress(elapsed: float, expected: float) -> None:
-            target = min(999, int(1000 * elapsed / max(expected, 1e-9)))
-            if target > state[0]:
-                bar.update(target - state[0])
-                state[0] = target
-
-        with stop_signals():
-            result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s)
     from yterm_gen.manifest import side_files
 
-    with staged_outputs(output) as stage:
-        write_run_files(stage, result, manifest.read_text(), side_files(doc, manifest.parent, manifest))
+    with client:
+        with click.progressbar(length=1000, label="run") as bar:
+            state = [0]
+
+            def progress(elapsed: float, expected: float) -> None:
+                target = min(999, int(1000 * elapsed / max(expected, 1e-9)))
+                if target > state[0]:
+                    bar.update(target - state[0])
+                    state[0] = target
+
+            with stop_signals():
+                result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s)
+        with staged_outputs(output) as stage:
+            write_run_files(stage, result, manifest.read_text(), side_files(doc, manifest.parent, manifest))
+        if result["run"].get("readback") == "pending":
+            # The run folder is on disk before the arrays are read back (about a minute at 19 200 baud).
+            click.echo(f"reading the logged arrays back into {output / 'arrays.csv'}", err=True)
+            try:
+                read_back(client, result)
+            finally:
+                if result["arrays.csv"] is not None:
+                    atomic_write(output / "arrays.csv", result["arrays.csv"].encode("ascii"))
+                atomic_write(output / "run.json", run_json(result["run"]))
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
     if result["status"] != "done":
         stop = "; ".join(result["run"].get("stop", [])) or "no stop was needed"
@@ -259,13 +271,19 @@ def probe_cmd(port: str, baud: int | None, output: Path) -> None:
 @click.option("--time-probe", "time_probe_s", type=click.FloatRange(1.0, 3600.0), default=60.0, show_default=True,
               help="Host seconds between the two TIME readings that measure the servo sample period.")
 @click.option("--torque-axis", type=click.Choice(list("ABCDEFGH")), default="A", show_default=True,
-              help="Axis whose torque is read to settle its unit (only if its motor is already on).")
-def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: float, torque_axis: str) -> None:
+              help="Axis whose torque is read to settle its unit and the recorder's scale (only if its motor is "
+                   "already on).")
+@click.option("--probe-axis", type=click.Choice(list("ABCDEFGH")), default="H", show_default=True,
+              help="An axis without a leg, whose servo the contour probes switch on (ST in contour mode, DT).")
+def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: float, torque_axis: str,
+                   probe_axis: str) -> None:
     """Settle the card profile's open facts on the card, without motion.
 
-    Probes number formats, the servo sample period (TIME against the host clock), the torque unit,
-    the LS format, error codes, DM redefinition, contour exit, buffer depth and starvation on a
-    zero-increment contour, automatic subroutines without thread 0, and the program limits. Writes
+    Probes number formats, the number range's overflow, the servo sample period (TIME against the
+    host clock), the torque unit and the recorder's torque scale, the LS format, error codes, DM
+    redefinition, contour exit, buffer depth, starvation, ST in contour mode and when a DT
+    applies on a zero-increment contour, automatic subroutines without thread 0, the limit switches
+    (run it with the platform parked) and the program limits. Writes
     a profile whose settled facts say "measured", and a report. Commissioning replaces the card's
     program with its test programs: upload the motion program afterwards. See docs/commissioning.md.
     """
@@ -278,7 +296,8 @@ def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: floa
     client, _ = _client(port, baud)
     bundled = load_card_profile(default_card_path())
     with client:
-        result = commission(client, bundled, time_probe_s=time_probe_s, torque_axis=torque_axis)
+        result = commission(client, bundled, time_probe_s=time_probe_s, torque_axis=torque_axis,
+                            probe_axis=probe_axis)
     measured = commissioned_profile(bundled, result, port)
     report = report_text(bundled, result, port)
     from yterm_gen.tables import atomic_write

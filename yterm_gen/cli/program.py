@@ -210,12 +210,17 @@ def identify_cmd(runs: tuple[Path, ...], platform_path: Path | None, card_path: 
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
 @click.option("--external-arrays", default="", help="Arrays dimensioned outside the program (comma-separated), "
               "e.g. the contour data arrays QT,QS,QA,... of the arrays strategy.")
-def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arrays: str) -> None:
+@_platform_option
+def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arrays: str,
+              platform_path: Path | None) -> None:
     """Lint a program (ours or hand-written) against the card profile.
 
     Reports characters, case, line, label, variable and array limits, label definitions and
     references, backslashes, comments, commands outside the known set, arrays used before DM and
     expressions that rely on precedence the card does not have (it evaluates left to right).
+    Every value an expression computes is bounded from what the registers can read (the
+    platform's travel), the operands and the program's own assignments: one that can leave the
+    card's 32-bit number range, or a divisor that can be 0, is an error.
     For a streamed program (its manifest beside it says so), also every record the host would
     send from its .contour.csv: the line's length and parse, DT and CD ranges, and the contour
     time each covers. Exit code 1 when there are errors (or warnings with --strict).
@@ -230,7 +235,10 @@ def check_cmd(program: Path, card_path: Path | None, strict: bool, external_arra
         raise YtgenError(f"{program}: byte {exc.start}: not ASCII; the card takes ASCII programs") from None
     if not text.strip():
         raise YtgenError(f"{program}: empty; there is no program to check")
-    findings = lint(text, profile, tuple(a.strip() for a in external_arrays.split(",") if a.strip()))
+    from yterm_gen.compiler.park import register_spans
+
+    registers = register_spans(_load(platform_path))
+    findings = lint(text, profile, tuple(a.strip() for a in external_arrays.split(",") if a.strip()), registers)
     for f in findings:
         click.echo(f.format(str(program)))
     errors = sum(f.severity == "error" for f in findings)

@@ -30,7 +30,7 @@ from yterm_gen.compiler.assemble import (
 from yterm_gen.compiler.edges import Edges, rest_at_edges
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
-from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis
+from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis, register_spans
 from yterm_gen.compiler.plan import (
     FIELDS,
     TIME_FORMAT,
@@ -106,6 +106,11 @@ def load_setup(opts: CompileOptions) -> tuple[Platform, CardProfile]:
     platform, profile = load_with_servo(opts.platform_path, opts.card_path, opts.servo_path)
     if opts.baud is not None:
         profile = profile.with_baud(opts.baud)
+    if profile["behaviour.limit_switch_at_stop"]:
+        raise FitError(f"{profile.path}: a reverse limit switch trips at the lower stops "
+                       f"({profile.describe('behaviour.limit_switch_at_stop')}): the card would refuse every landing "
+                       "and the homing probe (TC 22), so no program is compiled for it; move the switches below the "
+                       "stops or disable them (CN) and commission again")
     return platform, profile
 
 
@@ -674,7 +679,7 @@ def compile_homing(opts: CompileOptions) -> Compiled:
     tl, _ = torque_limit(platform, profile)
     text, lines, version = homing_program(templates, platform, profile, gains, tl, opts.watchdog_s,
                                           str(opts.templates_dir / "home.dmc"))
-    findings = lint(text, profile)
+    findings = lint(text, profile, registers=register_spans(platform))
     if findings:
         shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
         raise FitError(f"the homing program does not pass the card check ({len(findings)} findings): {shown}")
@@ -745,6 +750,13 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
                    strategy: str) -> tuple[str, list[Line], int, list[Any]]:
     values = _template_values(name, platform, profile, gains, seg, sync, log, lead, neutral, first, tl, tl_note,
                               opts, contour_s)
+    if not profile["behaviour.st_ends_contour"]:
+        placed = templates["main.dmc"] + templates["handlers.dmc"]
+        missing = [k for k in ("contour_flag_init", "contour_flag_on", "contour_flag_off", "contour_exit")
+                   if "{{" + k + "}}" not in placed]
+        if missing:
+            raise FitError("this card's ST leaves contour mode on (behaviour.st_ends_contour): the templates must "
+                           "place " + ", ".join("{{" + k + "}}" for k in missing) + " so that a fault stop ends it")
     if strategy == "arrays":
         names = data_array_names(platform)
         args = ",".join(f"{n}[YN]" for n in names[2:])
@@ -754,7 +766,7 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
             Line(f"YK={seg.count};YV=QT[YK-1]", "reading the last exponent fails (command error) if the arrays "
                  "were not downloaded"),
             Line(f"JP #DATAOK,(YV>={profile['contour.dt_min']})&(YV<={profile['contour.dt_max']})"),
-            Line('MG "YTGEN NO CONTOUR DATA"'),
+            Line('MG {^13}{^10}"YTGEN NO CONTOUR DATA"'),
             Line("EN"),
             Line("#DATAOK"),
         ]
@@ -774,7 +786,7 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
         values["data_check"] = [Line("YFS=0;YFE=0;YFT=0;YC0=0", "the streamed contour's feed state: feeding, "
                                      "ended, contour ticks covered, start")]
         values["contour"] = [
-            Line('MG "YTGEN FEED"', f"{seg.count} segments streamed by the host (ytgen run) from here: each record is "
+            Line('MG {^13}{^10}"YTGEN FEED"', f"{seg.count} segments streamed by the host (ytgen run) from here: each record is "
                  "CD ...;YFT=<ticks of contour time it covers>, the first also YC0=TIME;YFS=1"),
             Line("#FEED"),
             Line("WT 10"),
@@ -782,7 +794,8 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
         ]
         values["feed_check"] = [Line("JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)",
                                      "the contour has played every record the host sent: the feed fell behind")]
-        values["feed_handler"] = [Line("#YFLATE"), Line('MG "YTGEN FEED LATE"'), Line("XQ #YSTOP,0"), Line("EN")]
+        values["feed_handler"] = [Line("#YFLATE"), Line('MG {^13}{^10}"YTGEN FEED LATE"'), Line("HX 0"),
+                                  Line("XQ #YSTOP,0"), Line("EN")]
     lines = _assemble(templates, values, log, opts)
     text0 = card_text(lines)
     version = int(hashlib.sha256(text0.encode("ascii")).hexdigest()[:7], 16)
@@ -790,7 +803,7 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
     lines = _assemble(templates, values, log, opts)
     text = card_text(lines)
     external = tuple(data_array_names(platform)) if strategy == "arrays" else ()
-    return text, lines, version, lint(text, profile, external)
+    return text, lines, version, lint(text, profile, external, register_spans(platform))
 
 
 def _check_contour(path: Path, seg: Segmentation, platform: Platform, profile: CardProfile, sp: float) -> None:
@@ -910,7 +923,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     if log.strategy == "stream":
         # MG prints its arguments back to back: an explicit " " goes before every value, so that a
         # negative number never runs into the one before it. {N} continues the line.
-        stmts = [f'MG "L"," ",TIME-YT0{_fmt(TIME_FORMAT)}{{N}}']
+        stmts = [f'MG "L"," ",{_fmt(TIME_FORMAT)}TIME-YT0{{N}}']
         sigs = [(f, a) for f in log.fields for a in log.axes]
         for k in range(0, len(sigs), 3):
             chunk = sigs[k : k + 3]
@@ -930,12 +943,20 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         log_start = [Line("YN=0;YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
     elif log.strategy == "record":
-        # Dimension right before RA: every array exists before recording starts (and the check
-        # of ytgen check, which reads in file order, agrees).
+        # Deallocate every recorder array any leg's program may have left (an identification runs
+        # leg after leg, and the card keeps arrays across downloads; DA of an array that does not
+        # exist is accepted, profile behaviour.da_undefined), then dimension this leg's, all in
+        # #SETUP: before anything moves, so that a card without the space refuses on the park.
+        if profile["behaviour.da_undefined"] != "accepted":
+            raise FitError("the record strategy deallocates arrays that may not exist, which this card profile says "
+                           f"the card refuses ({profile.describe('behaviour.da_undefined')})")
+        every = [f"Y{FIELDS[f][1]}{n}[]" for n in range(1, len(platform.card_axes) + 1) for f in log.fields]
+        frees = [f"DA {','.join(every[k:k + 9])}" for k in range(0, len(every), 9)]
         dims = [f"DM {nm}[{log.samples}]" for nm in log.arrays]
+        log_setup = pack([*frees, *dims], profile["program.line_chars"])
         exp = round(math.log2(log.period_s / profile["servo.sample_period"]))
         srcs = [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in log.axes]
-        log_start = pack([*dims, "RA " + ",".join(f"{nm}[]" for nm in log.arrays), "RD " + ",".join(srcs),
+        log_start = pack(["RA " + ",".join(f"{nm}[]" for nm in log.arrays), "RD " + ",".join(srcs),
                           f"RC {exp},{log.samples}"], profile["program.line_chars"])
         log_stop = [Line("RC 0", "stop recording")]
     values = park_values(platform, profile, gains, tl, opts.watchdog_s)
@@ -949,11 +970,37 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         "contour": contour_lines, "zeros": per([0] * 6),
         "stop_decel": per([lead["stop"]["dc"]] * 6),
         "exit_wait": str(_exit_wait_samples(seg, profile)),
+        "contour_exit": _contour_exit(profile, per([0] * 6), _exit_wait_samples(seg, profile)),
+        **_contour_flag(profile),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
         "version": "0", "data_check": [], "feed_check": [], "feed_handler": [],
     })
     return values
+
+
+def _contour_exit(profile: CardProfile, zeros: str, wait: int) -> list[Line]:
+    """The fault stop's own end of contour mode, where ``ST`` leaves the axes in it.
+
+    Where the profile says ``ST`` ends contour mode (``behaviour.st_ends_contour``) nothing is
+    needed. Where it does not, ``PA``/``BG`` of the descent would be refused (TC 18) and the wait
+    for motion to end might never end: the stop then ends the contour the documented way first,
+    when the program is in it (``YCM``).
+    """
+    if profile["behaviour.st_ends_contour"]:
+        return []
+    return [Line("JP #YSTOPC,YCM=0", "ST leaves contour mode on this card (behaviour.st_ends_contour): end it"),
+            Line(f"DT 0;CD {zeros}"), Line(f"WT {wait}"), Line("#YSTOPC"), Line("YCM=0")]
+
+
+def _contour_flag(profile: CardProfile) -> dict[str, list[Line]]:
+    """``YCM``, set while the program is in contour mode, for a stop that must end it itself
+    (only where ``ST`` does not, profile ``behaviour.st_ends_contour``)."""
+    if profile["behaviour.st_ends_contour"]:
+        return {"contour_flag_init": [], "contour_flag_on": [], "contour_flag_off": []}
+    return {"contour_flag_init": [Line("YCM=0", "contour mode off (the fault stop reads it)")],
+            "contour_flag_on": [Line("YCM=1", "contour mode on from here: a fault stop ends it itself")],
+            "contour_flag_off": [Line("YCM=0")]}
 
 
 def _exit_wait_samples(seg: Segmentation, profile: CardProfile) -> int:
@@ -1089,7 +1136,9 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
         "card_profile": {"name": profile.name, "file": profile.path.name, "sha256": profile.sha256,
                          "sample_period_s": sp, "time_ticks_per_sample": profile["timing.time_ticks_per_sample"],
                          "torque_unit": profile["format.torque_unit"], "baud": profile["serial.baud"],
-                         "assumed_facts": profile.assumed()},
+                         "threads": profile["program.threads"],
+                         "record_torque_full_scale": profile["format.record_torque_full_scale"],
+                         "dac_range_v": profile["servo.dac_range_v"], "assumed_facts": profile.assumed()},
         "gains": {"file": gains.path.name, "sha256": gains.sha256, "kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
                   "error_limit_counts": gains.error_limit_counts, "torque_limit_v": tl, "torque_limit_note": tl_note},
         "contour": {

@@ -20,6 +20,7 @@ from yterm_gen import __version__
 from yterm_gen.card import CardProfile
 from yterm_gen.compiler.assemble import Line, annotated_text, card_text, fill, fmt_number, pack
 from yterm_gen.compiler.gains import Gains
+from yterm_gen.dmc.ranges import Span
 from yterm_gen.platform import Platform
 
 #: Thread of the card watchdog (0 runs the program, 1 the logger).
@@ -72,6 +73,23 @@ def park_counts(platform: Platform) -> dict[str, list[int]]:
             "land_target": _counts(platform, g.leg_min_m - park.press_m).tolist()}
 
 
+def register_spans(platform: Platform) -> dict[str, Span]:
+    """What each leg's registers can read [counts], for ytgen check's number-range proof.
+
+    Homed, a register reads the leg's counts, between its stops (with twice the press of margin
+    beyond the lower one). Before homing it counts from wherever the leg stood at power-up, so it
+    lies within the travel either side of 0. The span is the union of both.
+    """
+    g, park, enc = platform.geometry, platform.park, platform.encoder
+    ends = np.sort(np.vstack([enc.to_counts(np.full((1, 6), g.leg_min_m - 2.0 * park.press_m))[0],
+                              enc.to_counts(np.full((1, 6), g.leg_max_m + 2.0 * park.press_m))[0]]), axis=0)
+    out = {}
+    for leg, a in enumerate(platform.card_axes):
+        lo, hi = float(np.floor(ends[0, leg])), float(np.ceil(ends[1, leg]))
+        out[a] = Span(min(lo, lo - hi), max(hi, hi - lo))
+    return out
+
+
 def park_values(platform: Platform, profile: CardProfile, gains: Gains, tl: float,
                 watchdog_s: float) -> dict[str, Any]:
     """Template values of the park, the landing, the fault stop, the watchdog and the homing probe."""
@@ -99,24 +117,34 @@ def park_values(platform: Platform, profile: CardProfile, gains: Gains, tl: floa
     descent_speed = round(park.descent_speed_m_s * cpm)
 
     # The fault stop's way down, computed on the card from where the legs stand: each leg goes to
-    # the top of the landing zone, or stays if it is already below it; speeds in proportion to the
-    # distances so that the legs arrive together (the platform keeps its attitude on the way).
-    # Expressions are parenthesised throughout: the card evaluates left to right.
+    # the top of the landing zone, or stays where it is (its register) if it is already below it. Speeds and accelerations are
+    # in proportion to the distances, so that the legs arrive together and the platform keeps its
+    # attitude on the way. The card's numbers are 32-bit integers with a 16-bit fraction: the ratio
+    # YR = YD/YDM (at most 1) is formed first and clamped to 1 in the same expression, so that every
+    # intermediate value stays in range and ytgen check can prove it (the product YD*speed would
+    # pass 2^31 a few centimetres above the landing zone). Expressions are parenthesised
+    # throughout: the card evaluates left to right.
     stmts = []
     for leg, a in enumerate(platform.card_axes):
         z = int(zone[leg])
         op = "-" if down[leg] < 0 else "+"  # min() towards smaller counts when down is negative
         stmts.append(f"YT{a}=((_TP{a}+{z}){op}@ABS[_TP{a}-{z}])/2")
-    stmts += [f"YD{a}=@ABS[_TP{a}-YT{a}]" for a in platform.card_axes]
+    # The distance is the one the profiler travels, from the commanded position (_RP): after a stop
+    # at a stop or a lag, command and register differ, and a leg's speed must cover its own way.
+    stmts += [f"YD{a}=@ABS[_RP{a}-YT{a}]" for a in platform.card_axes]
     stmts.append("YDM=1")
     stmts += [f"YDM=((YDM+YD{a})+@ABS[YDM-YD{a}])/2" for a in platform.card_axes]
-    stmts += [f"YS{a}=((YD{a}*{descent_speed})/YDM)+{land_speed}" for a in platform.card_axes]
-    stmts.append("SP " + per([f"YS{a}" for a in platform.card_axes]))
+    stmts += [f"YR{a}=(((YD{a}/YDM)+1)-@ABS[(YD{a}/YDM)-1])/2" for a in platform.card_axes]
     da = _accel(profile, park.descent_accel_m_s2 * cpm)
-    stmts += ["AC " + per([da] * 6), "DC " + per([da] * 6)]
+    a_min = _accel(profile, 0.0)
+    stmts += [f"YS{a}=(YR{a}*{max(descent_speed - 1, 0)})+1" for a in platform.card_axes]
+    stmts.append("SP " + per([f"YS{a}" for a in platform.card_axes]))
+    stmts += [f"YS{a}=(YR{a}*{max(da - a_min, 0)})+{a_min}" for a in platform.card_axes]
+    stmts += ["AC " + per([f"YS{a}" for a in platform.card_axes]), "DC " + per([f"YS{a}" for a in platform.card_axes])]
     descent = pack(stmts, profile["program.line_chars"])
     if descent:
-        descent[0] = Line(descent[0].code, "where each leg goes (YT), how far (YD), the farthest (YDM), its speed (YS)")
+        descent[0] = Line(descent[0].code, "where each leg goes (YT), how far (YD), the farthest (YDM), its share "
+                          "(YR), then its speed and acceleration (YS)")
 
     rest = pack([f"JP #YHOLD,@ABS[_TP{a}-{int(stop[leg])}]>{tol}" for leg, a in enumerate(platform.card_axes)],
                 profile["program.line_chars"])
@@ -215,7 +243,9 @@ def homing_files(name: str, text: str, lines: list[Line], version: int, platform
                      "offset_counts": platform.encoder.offset_counts.tolist(),
                      "leg_min_m": g.leg_min_m},
         "card_profile": {"name": profile.name, "file": profile.path.name, "sha256": profile.sha256,
-                         "sample_period_s": profile["servo.sample_period"], "assumed_facts": profile.assumed()},
+                         "sample_period_s": profile["servo.sample_period"], "threads": profile["program.threads"],
+                         "time_ticks_per_sample": profile["timing.time_ticks_per_sample"],
+                         "assumed_facts": profile.assumed()},
         "gains": {"file": gains.path.name, "sha256": gains.sha256, "kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
                   "error_limit_counts": gains.error_limit_counts, "torque_limit_v": tl},
         "park": park_manifest(platform, watchdog_s),

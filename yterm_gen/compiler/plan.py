@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,6 +103,13 @@ def column_unit(column: str, torque_unit: str) -> str:
     if column.startswith("torque_"):
         return "V" if torque_unit == "volts" else "DAC"
     return "counts"
+
+
+def logged_torque_unit(logging: dict[str, Any], card_profile: dict[str, Any]) -> str:
+    """The unit of a run's logged torque, from its manifest's ``logging`` and ``card_profile``:
+    the recorder (``record``) stores DAC units whatever ``TT`` prints (DMC-41x3 RD: +-32767 is
+    +-10 V); the other strategies print ``_TT`` in the card's torque unit."""
+    return "lsb" if logging.get("strategy") == "record" else str(card_profile["torque_unit"])
 
 
 def field_format(name: str, profile: CardProfile) -> tuple[int, int]:

@@ -45,6 +45,7 @@ COMMANDS: dict[str, str] = {
     "KD": "values",    # derivative gain
     "KI": "values",    # integral gain
     "KP": "values",    # proportional gain
+    "LA": "none",      # list arrays
     "LS": "text",      # list program
     "MC": "axes",      # wait for in-position
     "MG": "message",   # message
@@ -64,14 +65,17 @@ COMMANDS: dict[str, str] = {
     "RE": "none",      # return from error routine
     "RI": "none",      # return from interrupt routine
     "SB": "list",      # set output bit
+    "SC": "axes",      # tell stop code
     "SH": "axes",      # servo here
     "SP": "values",    # speed, counts/s
     "ST": "axes",      # stop motion
+    "TB": "none",      # tell status byte
     "TC": "list",      # tell error code
     "TE": "axes",      # tell error
     "TL": "values",    # torque limit, volts
     "TM": "list",      # sample time
     "TP": "axes",      # tell position
+    "TS": "axes",      # tell switches
     "TT": "axes",      # tell torque
     "VF": "list",      # variable format
     "WC": "none",      # wait for contour segment
@@ -88,7 +92,7 @@ AXIS_ASSIGNABLE = frozenset(k for k, v in COMMANDS.items() if v == "values")
 
 #: Operands (read-only) that take an axis letter: ``_TPA``.
 AXIS_OPERANDS = frozenset({"TP", "TE", "TT", "SH", "DE", "RL", "TS", "SC", "NO", "TV", "KP", "KD", "KI",
-                           "TL", "ER", "SP", "AC", "DC", "BG", "FL", "BL", "MO", "OE"})
+                           "TL", "ER", "SP", "AC", "DC", "BG", "FL", "BL", "MO", "OE", "LF", "LR", "RP"})
 #: Operands without axis letter: ``_TC``, ``_RD``, ``_HX0``.
 PLAIN_OPERANDS = frozenset({"TC", "RD", "RC", "TI", "OP", "HX", "DA", "DM", "DL", "UL", "ED"})
 

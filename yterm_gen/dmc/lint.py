@@ -8,12 +8,21 @@ a reader would evaluate with precedence the card does not have).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from yterm_gen.card import CardProfile
 from yterm_gen.dmc.commands import AXIS_OPERANDS, COMMANDS, FUNCTIONS, PLAIN_OPERANDS
-from yterm_gen.dmc.parse import FORMAT as _FORMAT
-from yterm_gen.dmc.parse import Expr, ParseError, Statement, command_known, parse_expression, parse_program
+from yterm_gen.dmc.parse import (
+    Expr,
+    ParseError,
+    Statement,
+    command_known,
+    message_items,
+    parse_expression,
+    parse_program,
+)
+from yterm_gen.dmc.ranges import Span, check_ranges, operand_spans
 
 _LABEL_OK = re.compile(r"^#[A-Z][A-Z0-9]*$")
 _NUMBER = re.compile(r"^-?\d+(\.\d*)?$")
@@ -110,7 +119,8 @@ class _Lint:
                      "choose a name that is not a command (and write 'CD 0' with a space)")
 
 
-def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ()) -> list[Finding]:
+def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = (),
+         registers: dict[str, Span] | None = None) -> list[Finding]:
     """Check a program against the card profile.
 
     Parameters
@@ -121,6 +131,10 @@ def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ())
         Card limits.
     external_arrays : tuple of str
         Arrays the program expects to find dimensioned before it starts (downloaded with it).
+    registers : dict, optional
+        Span of each axis's position registers [counts] (the platform's travel,
+        :func:`yterm_gen.compiler.park.register_spans`); without it a register may hold anything,
+        and every value computed from one is bounded by the whole number range only.
 
     Returns
     -------
@@ -158,6 +172,15 @@ def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ())
     for n, msg in prog.errors:
         L.add(n, "error", "syntax", msg)
 
+    # Arrays dimensioned anywhere: subroutines stand after their callers in a program, so the file
+    # order is not the order the card runs it in (DM in #SETUP, used after JS #SETUP).
+    for s in prog.statements:
+        if s.kind == "command" and s.name == "DM":
+            for a in s.split_args():
+                m = re.match(r"^([A-Z][A-Z0-9]*)\[(\d+)\]$", a)
+                if m:
+                    L.dimensioned[m.group(1)] = max(L.dimensioned.get(m.group(1), 0), int(m.group(2)))
+    dims = dict(L.dimensioned)
     labels = [s for s in prog.statements if s.kind == "label"]
     if len(labels) > p["program.labels"]:
         L.add(0, "error", "labels", f"{len(labels)} labels; limit {p.describe('program.labels')}")
@@ -188,14 +211,29 @@ def lint(text: str, profile: CardProfile, external_arrays: tuple[str, ...] = ())
             L.expr(s.args, s.line, f"value assigned to {s.name}")
         elif s.kind == "command":
             _command(L, s, prog.labels)
+    for f in check_ranges(prog, _operands(profile, registers)):
+        L.add(f.line, "error", "number-range", f"{f.message}; {profile.describe('arithmetic.integer_bits')}; what "
+              f"the card does past it is {profile.describe('arithmetic.overflow')}")
     if len(L.variables) > p["program.variables"]:
         L.add(0, "error", "variables", f"{len(L.variables)} variables; limit {p.describe('program.variables')}")
+    L.dimensioned = {**dims, **L.dimensioned}
     total = sum(L.dimensioned.values())
     if total > p["arrays.elements"]:
         L.add(0, "error", "array-memory", f"{total} array elements dimensioned; limit {p.describe('arrays.elements')}")
     if len(L.dimensioned) > p["arrays.count"]:
         L.add(0, "error", "arrays", f"{len(L.dimensioned)} arrays; limit {p.describe('arrays.count')}")
     return sorted(L.out, key=lambda f: (f.line, f.severity, f.code))
+
+
+def _operands(profile: CardProfile, registers: dict[str, Span] | None) -> Callable[[str], Span]:
+    half = 2.0 ** (profile["servo.dac_bits"] - 1)
+    torque = (Span(-profile["servo.dac_range_v"], profile["servo.dac_range_v"])
+              if profile["format.torque_unit"] == "volts" else Span(-half, half))
+    settings = {"SP": Span(0.0, profile["ranges.speed_max"]), "AC": Span(0.0, profile["ranges.accel_max"]),
+                "DC": Span(0.0, profile["ranges.accel_max"]), "KP": Span(0.0, profile["servo.kp_max"]),
+                "KD": Span(0.0, profile["servo.kd_max"]), "KI": Span(0.0, profile["servo.ki_max"]),
+                "TL": Span(0.0, profile["servo.torque_limit_max_v"]), "ER": Span(0.0, profile["servo.error_limit_max"])}
+    return operand_spans(registers, torque=torque, settings=settings, elements=float(profile["arrays.elements"]))
 
 
 def _int_literal(text: str) -> int | None:
@@ -249,19 +287,23 @@ def _command(L: _Lint, s: Statement, labels: dict[str, int]) -> None:
         elif len(args) > 1:
             L.expr(args[1], s.line, f"condition of {s.name}")
     elif shape == "message":
+        try:
+            groups = message_items(s.args)
+        except ParseError as exc:
+            L.add(s.line, "error", "message", f"MG {s.args}: {exc}")
+            return
         previous_value = False
-        for a in args:
-            if a.startswith('"'):
-                previous_value = False
-                continue
-            body = _FORMAT.sub("", a).strip()
-            if not body:
-                continue
-            L.expr(body, s.line, "MG argument")
-            if previous_value:
-                L.add(s.line, "error", "mg-glue", f"MG '{body}' follows another value with nothing between: the card "
-                      'prints arguments back to back, so a negative value runs into the one before; put " " between')
-            previous_value = True
+        for group in groups:
+            for kind, body in group:
+                if kind == "str":
+                    previous_value = False
+                elif kind == "expr" and body:
+                    L.expr(body, s.line, "MG argument")
+                    if previous_value:
+                        L.add(s.line, "error", "mg-glue", f"MG '{body}' follows another value with nothing between: "
+                              'the card prints arguments back to back, so a negative value runs into the one before; '
+                              'put " " between')
+                    previous_value = True
     elif shape == "arrays":
         _arrays(L, s, args)
     elif shape in ("values", "list"):
@@ -293,7 +335,8 @@ def _arrays(L: _Lint, s: Statement, args: list[str]) -> None:
                 L.add(s.line, "error", "array-undimensioned", f"RA {a}: array not dimensioned before")
     elif s.name == "DA":
         for a in args:
-            L.dimensioned.pop(a.removesuffix("[]"), None)
+            if not re.match(r"^[A-Z][A-Z0-9]*\[\]$", a):
+                L.add(s.line, "error", "da", f"DA '{a}': expected NAME[]")
 
 
 def _ranges(L: _Lint, s: Statement, args: list[str]) -> None:

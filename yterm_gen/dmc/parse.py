@@ -249,6 +249,68 @@ def split_top(text: str, sep: str) -> list[str]:
 #: ``{^n}`` (5), ``{Sn}`` (6).
 FORMAT = re.compile(r"\{(F|\$)(\d+)(?:\.(\d+))?\}|\{(N)\}|\{\^(\d+)\}|\{S(\d+)\}")
 _LABEL = re.compile(r"^#([A-Za-z0-9_]*)")
+
+
+def message_items(text: str) -> list[list[tuple[str, str]]]:
+    """The arguments of an ``MG`` statement: comma-separated groups of strings, formats and at most
+    one expression, written next to each other or apart (``MG "A",V{F3.0}``, ``MG "X" {N}``,
+    ``MG {F2.0} V``, ``MG {^13}{^10}"TEXT"``: all forms of Galil's documentation and of the
+    DMC-15x0 program in sdss/mirrorCtrl).
+
+    Parameters
+    ----------
+    text : str
+        Everything after ``MG``.
+
+    Returns
+    -------
+    groups : list of list of (kind, text)
+        Per comma-separated argument, its items in order: ``str`` (the quoted text, quotes
+        removed), ``format`` (as written, braces included) and ``expr`` (an expression's text).
+
+    Raises
+    ------
+    ParseError
+        An unclosed string or format, a format the card does not have, or two expressions in one
+        argument.
+    """
+    groups: list[list[tuple[str, str]]] = []
+    items: list[tuple[str, str]] = []
+    i, n = 0, len(text)
+    while i < n:
+        ch = text[i]
+        if ch.isspace():
+            i += 1
+        elif ch == ",":
+            groups.append(items)
+            items = []
+            i += 1
+        elif ch == '"':
+            end = text.find('"', i + 1)
+            if end < 0:
+                raise ParseError(f"unclosed string in {text!r}")
+            items.append(("str", text[i + 1:end]))
+            i = end + 1
+        elif ch == "{":
+            end = text.find("}", i)
+            if end < 0 or not FORMAT.fullmatch(text[i:end + 1]):
+                raise ParseError(f"format {text[i:end + 1 if end >= 0 else n]!r} is not one of the card's")
+            items.append(("format", text[i:end + 1]))
+            i = end + 1
+        else:
+            depth, j = 0, i
+            while j < n and (depth or text[j] not in ',{"'):
+                if text[j] in "[(":
+                    depth += 1
+                elif text[j] in "])":
+                    depth -= 1
+                j += 1
+            if any(k == "expr" for k, _ in items):
+                raise ParseError(f"two values in one MG argument: {text!r}")
+            items.append(("expr", text[i:j].strip()))
+            i = j
+    groups.append(items)
+    return groups
 _ASSIGN = re.compile(r"^([A-Z][A-Z0-9]*)(\[(.*)\])?\s*=(?!=)(.*)$")
 
 

@@ -47,6 +47,7 @@ class Axis:
     fault: str = ""
     load_torque: float = 0.0
     lsb: float = 0.0
+    stop_code: int = 1           # SC: 1 stopped after a move, 4 by ST, 8 by the position error
 
     # -- positions ------------------------------------------------------------------------------
     def true_counts(self, counts_per_rad: float | None) -> float:

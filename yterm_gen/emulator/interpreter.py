@@ -18,21 +18,31 @@ import numpy as np
 
 from yterm_gen.dmc.commands import AXIS_OPERANDS, FUNCTIONS, PLAIN_OPERANDS
 from yterm_gen.dmc.parse import FORMAT as _FORMAT
-from yterm_gen.dmc.parse import Expr, ParseError, Statement, command_known, parse_expression, split_top
+from yterm_gen.dmc.parse import (
+    Expr,
+    ParseError,
+    Statement,
+    command_known,
+    message_items,
+    parse_expression,
+)
 from yterm_gen.emulator.codes import CardError
 from yterm_gen.emulator.formatting import fixed, hexadecimal, plain
+from yterm_gen.emulator.thread import Thread
 from yterm_gen.servo.model import AxisSimulator, CardGains
 
 if TYPE_CHECKING:
     from yterm_gen.emulator.axes import Axis
-    from yterm_gen.emulator.model import Thread
 
+#: Raw 32.16 values lie in [-2^47, 2^47): the integer part in [-2^31, 2^31).
+_RAW_LIMIT = 1 << 47
 _LOCAL = re.compile(r"^\{(F|\$)(\d+)(?:\.(\d+))?\}$")
 
 #: Reply formats of interrogations (``AC ?``): digits, decimals. AC, DC and SP follow the Optima
-#: DMC-1xxx AC page (``0149504``); the others print in the variable format.
+#: DMC-1xxx AC page (``0149504``); the gains the DMC-41x3 ``KP ?`` example (`` 6.00``, two
+#: decimals), zero-padded as this generation pads its other interrogations.
 _QUERY_FORMAT = {"AC": (7, 0), "DC": (7, 0), "SP": (7, 0), "ER": (5, 0), "OE": (1, 0), "FL": (10, 0),
-                 "BL": (10, 0), "TL": (1, 4)}
+                 "BL": (10, 0), "TL": (1, 4), "KP": (4, 2), "KD": (4, 2), "KI": (4, 2)}
 _ATTR = {"KP": "kp", "KD": "kd", "KI": "ki", "TL": "tl", "ER": "er", "OE": "oe", "FL": "fl", "BL": "bl", "SP": "sp",
          "AC": "ac", "DC": "dc"}
 
@@ -63,10 +73,27 @@ class Interpreter:
             return fixed(v, default[0], default[1], self._sign_space())
         return plain(v, self.profile["format.mg_decimals"], self._sign_space())
 
-    @staticmethod
-    def _fixed(x: float) -> float:
-        """The card's 32.16 fixed-point number."""
-        return round(x * 65536.0) / 65536.0
+    def _number(self, x: float) -> float:
+        """A value as the card holds it: a 32-bit integer part and a 16-bit fraction.
+
+        Every literal, operand, intermediate and stored value passes through here. The fraction is
+        rounded to the nearest 1/65536 (the card's rounding is not documented; the difference is
+        one unit in the last place). A value outside the range becomes what the profile's
+        ``arithmetic.overflow`` says: wrapped (two's complement), saturated, or a command error.
+        """
+        if not math.isfinite(x):
+            raise CardError("out_of_range", "number range")
+        raw = math.floor(x * 65536.0 + 0.5)
+        if -_RAW_LIMIT <= raw < _RAW_LIMIT:
+            return raw / 65536.0
+        mode = self.profile["arithmetic.overflow"]
+        if mode == "error":
+            raise CardError("out_of_range", f"{x:.0f} is outside the number range")
+        if mode == "saturate":
+            raw = max(-_RAW_LIMIT, min(_RAW_LIMIT - 1, raw))
+        else:
+            raw = (raw + _RAW_LIMIT) % (2 * _RAW_LIMIT) - _RAW_LIMIT
+        return raw / 65536.0
 
     # -- evaluation -----------------------------------------------------------------------------
     def _axis_of(self, name: str) -> Axis:
@@ -90,12 +117,18 @@ class Interpreter:
             return float(round(ax.commanded) - ax.register())
         if code == "TT":
             return self._torque(ax)
-        if code == "SH":
-            return float(round(ax.commanded))
+        if code in ("SH", "RP"):
+            return float(round(ax.commanded))  # _RP: the reference (commanded) position
         if code == "BG":
             return 1.0 if ax.profiling or (ax.in_contour and self.profile["behaviour.bg_in_contour"]) else 0.0
         if code == "MO":
             return 0.0 if ax.servo_on else 1.0
+        if code == "SC":
+            return float(0 if ax.profiling or ax.in_contour else ax.stop_code)
+        if code == "TS":
+            return self._switches(ax)
+        if code in ("LF", "LR"):
+            return 1.0 if self._limit_inactive(ax, code == "LF") else 0.0
         if code in _ATTR:
             return float(getattr(ax, _ATTR[code]))
         raise CardError("unknown_command", f"operand {name}")
@@ -132,15 +165,15 @@ class Interpreter:
         """Evaluate an expression tree (left to right, as built by the parser)."""
         k = e.kind
         if k == "num":
-            return float(e.value)  # type: ignore[arg-type]
+            return self._number(float(e.value))  # type: ignore[arg-type]
         if k == "var":
             if e.value not in self.variables:
                 raise CardError("variable", f"variable {e.value} not defined")
             return self.variables[str(e.value)]
         if k == "operand":
-            return self.operand(str(e.value))
+            return self._number(self.operand(str(e.value)))
         if k == "neg":
-            return -self.evaluate(e.args[0])
+            return self._number(-self.evaluate(e.args[0]))
         if k == "elem":
             arr = self.arrays.get(str(e.value))
             if arr is None:
@@ -150,9 +183,9 @@ class Interpreter:
                 raise CardError("array_index", f"{e.value}[{idx}]")
             return float(arr[idx])
         if k == "func":
-            return self._function(str(e.value), self.evaluate(e.args[0]))
+            return self._number(self._function(str(e.value), self.evaluate(e.args[0])))
         if k == "bin":
-            return self._binary(str(e.value), self.evaluate(e.args[0]), self.evaluate(e.args[1]))
+            return self._number(self._binary(str(e.value), self.evaluate(e.args[0]), self.evaluate(e.args[1])))
         raise CardError("unknown_command", f"expression {e}")
 
     def _function(self, f: str, x: float) -> float:
@@ -161,7 +194,7 @@ class Interpreter:
         if f == "ABS":
             return abs(x)
         if f == "INT":
-            return float(math.floor(x))
+            return float(math.trunc(x))  # towards zero: @INT[-2.4] is -2 (DMC-41x3 @INT)
         if f == "FRAC":
             return x - math.trunc(x)
         if f == "RND":
@@ -237,7 +270,7 @@ class Interpreter:
             spec = (m.group(1), int(m.group(2)), int(m.group(3) or 0)) if m else None
             self._data(self._format(v, spec, self.variable_format))  # type: ignore[attr-defined]
             return True
-        value = self._fixed(self._expr(s.args))
+        value = self._number(self._expr(s.args))
         if s.index:
             arr = self.arrays.get(s.name)
             if arr is None:
@@ -422,6 +455,7 @@ class Interpreter:
                 raise CardError("begin_running", "axis moving")
         for a in letters:
             self.axes[a].profiling = True
+            self.axes[a].stop_code = 1
         return True
 
     def _cmd_AM(self, s: Statement, t: Thread | None) -> bool:
@@ -449,15 +483,24 @@ class Interpreter:
 
     def _cmd_ST(self, s: Statement, t: Thread | None) -> bool:
         """Stop: every named axis decelerates at its DC from the speed it has (a contour segment's
-        included) to rest, and contour mode ends (profile ``behaviour.stop_in_contour``)."""
+        included) to rest (profile ``behaviour.stop_in_contour``), and contour mode ends, or stays
+        on until ``DT 0`` and a record of zeros (``behaviour.st_ends_contour``)."""
         letters = self._axes_arg(s)
         self.event(f"ST {''.join(letters)} " + ("from the host" if t is None else "from the program"))  # type: ignore[attr-defined]
         speeds = self._contour_speeds()
         decelerate = self.profile["behaviour.stop_in_contour"] == "decelerate"
+        ends = bool(self.profile["behaviour.st_ends_contour"])
+        if not ends and any(self.axes[a].in_contour for a in letters):
+            # The axes stay in contour mode (profile behaviour.st_ends_contour): what was buffered
+            # is dropped, and only DT 0 with a record of zeros ends the mode.
+            self.contour_queue.clear()  # type: ignore[attr-defined]
+            self.segment = None
         for a in letters:
             ax = self.axes[a]
+            ax.stop_code = 4
             v = speeds.get(a, 0.0) if ax.in_contour else (ax.velocity if ax.profiling else 0.0)
-            ax.in_contour = False
+            if ends:
+                ax.in_contour = False
             if v and ax.dc > 0 and (decelerate or ax.profiling):
                 ax.velocity = v
                 ax.target = ax.commanded + math.copysign(v * v / (2.0 * ax.dc), v)
@@ -562,29 +605,37 @@ class Interpreter:
 
     # -- messages, formats, tells ---------------------------------------------------------------
     def _cmd_MG(self, s: Statement, t: Thread | None) -> bool:
-        """Arguments printed back to back (profile ``format.mg_separator``); a format applies to
-        its own argument and to the numbers after it."""
+        """Arguments printed back to back (profile ``format.mg_separator``). A number format in an
+        argument applies to that argument's value, written before or after it, and to the values
+        after it; ``{^n}`` prints character n where it stands; ``{N}`` drops the closing CR LF."""
+        try:
+            groups = message_items(s.args)
+        except ParseError:
+            raise CardError("string", s.args) from None
         parts: list[str] = []
         newline = True
         current: tuple[str, int, int] | None = None
-        for arg in split_top(s.args, ","):
-            if arg.startswith('"'):
-                if not arg.endswith('"') or len(arg) < 2:
-                    raise CardError("string", arg)
-                parts.append(arg[1:-1])
-                continue
-            for f in _FORMAT.finditer(arg):
+        for group in groups:
+            for kind, text in group:
+                if kind != "format":
+                    continue
+                f = _FORMAT.fullmatch(text)
+                assert f is not None
                 if f.group(4):
                     newline = False
-                elif f.group(5):
-                    parts.append(chr(int(f.group(5))))
                 elif f.group(1):
                     current = (f.group(1), int(f.group(2)), int(f.group(3) or 0))
-            body = _FORMAT.sub("", arg).strip()
-            if body:
-                parts.append(self._format(self._expr(body), current))
-        text = self.profile["format.mg_separator"].join(parts).encode("ascii", "replace")
-        return self._unsolicited(text + (b"\r\n" if newline else b""), t)  # type: ignore[attr-defined]
+            for kind, text in group:
+                if kind == "str":
+                    parts.append(text)
+                elif kind == "format":
+                    f = _FORMAT.fullmatch(text)
+                    if f is not None and f.group(5):
+                        parts.append(chr(int(f.group(5))))
+                elif text:
+                    parts.append(self._format(self._expr(text), current))
+        text_out = self.profile["format.mg_separator"].join(parts).encode("ascii", "replace")
+        return self._unsolicited(text_out + (b"\r\n" if newline else b""), t)  # type: ignore[attr-defined]
 
     def _tell(self, s: Statement, value: Any, fmt: tuple[int, int]) -> bool:
         m = _FORMAT.search(s.args)
@@ -605,6 +656,35 @@ class Interpreter:
         fmt = (1, 4) if self.profile["format.torque_unit"] == "volts" else (5, 0)
         return self._tell(s, self._torque, fmt)
 
+    def _cmd_SC(self, s: Statement, t: Thread | None) -> bool:
+        """``SC``: each axis's stop code: 0 moving, 1 stopped after a move, 4 stopped by ST, 8 by
+        the position error (Galil's SC table)."""
+        return self._tell(s, lambda ax: float(0 if ax.profiling or ax.in_contour else ax.stop_code), (3, 0))
+
+    def _cmd_TB(self, s: Statement, t: Thread | None) -> bool:
+        """``TB``: the status byte: 128 a program runs, 32 contour mode, 1 echo on."""
+        value = (128 if self.threads else 0) | (32 if self.contour_axes else 0) | (1 if self.echo else 0)  # type: ignore[attr-defined]
+        self._data(self._format(float(value), None, (3, 0)))  # type: ignore[attr-defined]
+        return True
+
+    def _cmd_TS(self, s: Statement, t: Thread | None) -> bool:
+        """``TS``: each axis's switches: 128 in motion, 64 error beyond ER, 32 motor off, 8 and 4 the
+        forward and reverse limit switches inactive."""
+        return self._tell(s, self._switches, (3, 0))
+
+    def _switches(self, ax: Axis) -> float:
+        moving = ax.profiling or ax.in_contour
+        err = abs(round(ax.commanded) - ax.register()) > ax.er
+        return float((128 if moving else 0) | (64 if err else 0) | (0 if ax.servo_on else 32)
+                     | (8 if self._limit_inactive(ax, True) else 0) | (4 if self._limit_inactive(ax, False) else 0))
+
+    def _limit_inactive(self, ax: Axis, forward: bool) -> bool:
+        """Whether a limit switch reads inactive (1). Where the profile says a switch trips at the
+        lower stop (``behaviour.limit_switch_at_stop``), a leg resting on it reads active there."""
+        if forward or not self.profile["behaviour.limit_switch_at_stop"] or ax.letter not in self.leg_axes:  # type: ignore[attr-defined]
+            return True
+        return ax.true_counts(self.counts_per_rad) > ax.stop_low + 1.0
+
     def _cmd_TC(self, s: Statement, t: Thread | None) -> bool:
         code = self.tc  # type: ignore[attr-defined]
         mode = int(self._expr(s.args)) if s.args.strip() else 0
@@ -618,6 +698,9 @@ class Interpreter:
 
     def _cmd_CW(self, s: Statement, t: Thread | None) -> bool:
         args = s.split_args() if s.args else []
+        if args and args[0] == "?":
+            self._data(f"{1 if self.cw_msb else 2},{1 if self.cw_drop else 0}")  # type: ignore[attr-defined]
+            return True
         if args and args[0]:
             n = int(self._expr(args[0]))
             if n == 0:
@@ -693,6 +776,9 @@ class Interpreter:
         return True
 
     def _cmd_QU(self, s: Statement, t: Thread | None) -> bool:
+        """``QU name[],first,last,delim``: the elements in the MG number format, comma-separated
+        (delim 1) or one a line (delim 0), then the end-of-text character (DMC-41x3 QU: a
+        <control>Z; profile ``format.qu_end``)."""
         args = s.split_args()
         arr = self.arrays.get(args[0].removesuffix("[]"))
         if arr is None:
@@ -702,8 +788,14 @@ class Interpreter:
         if not 0 <= lo <= hi < arr.size:
             raise CardError("array_index", s.text)
         sep = "," if len(args) > 3 and self._expr(args[3]) == 1 else "\r\n"
-        self._data(sep.join(self._format(float(v), None, self.variable_format)  # type: ignore[attr-defined]
-                            for v in arr[lo : hi + 1]))
+        self._data(sep.join(self._format(float(v), None) for v in arr[lo : hi + 1]))
+        self._out += self.profile["format.qu_end"].encode("ascii")  # type: ignore[attr-defined]
+        return True
+
+    def _cmd_LA(self, s: Statement, t: Thread | None) -> bool:
+        """``LA``: every array with its size, one a line."""
+        for name, arr in self.arrays.items():
+            self._data(f"{name}[{arr.size}]")  # type: ignore[attr-defined]
         return True
 
     # -- program flow ---------------------------------------------------------------------------
@@ -713,14 +805,12 @@ class Interpreter:
         return self.program.labels[name]  # type: ignore[attr-defined]
 
     def _cmd_XQ(self, s: Statement, t: Thread | None) -> bool:
-        from yterm_gen.emulator.model import Thread
-
         args = s.split_args()
         n = int(self._expr(args[1])) if len(args) > 1 else 0
         if not 0 <= n < self.profile["program.threads"]:
             raise CardError("out_of_range", f"thread {n}")
         if n in self.threads and self.threads[n] is not t and not self.profile["behaviour.xq_restarts_thread"]:
-            raise CardError("running", f"thread {n} is running")
+            raise CardError("thread_busy", f"thread {n} is running")
         self.threads[n] = Thread(self._label(args[0]))
         self.event(f"XQ {args[0]} in thread {n}")  # type: ignore[attr-defined]
         return True
@@ -788,6 +878,9 @@ class Interpreter:
 
     def _cmd_RC(self, s: Statement, t: Thread | None) -> bool:
         args = s.split_args()
+        if args and args[0] == "?":
+            self._data(self._format(1.0 if self.rec_period else 0.0, None, (1, 0)))  # type: ignore[attr-defined]
+            return True
         n = int(self._expr(args[0])) if args else 0
         if n == 0:
             self.rec_period = 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,19 +27,10 @@ from yterm_gen.dmc.parse import parse_program, parse_statement, split_top
 from yterm_gen.emulator.axes import Axis
 from yterm_gen.emulator.codes import CardError, code_table
 from yterm_gen.emulator.interpreter import Interpreter
+from yterm_gen.emulator.thread import Thread
 from yterm_gen.servo.model import AxisParameters
 
 FIFO_BYTES = 512  # output FIFO of the card [U]; beyond it CW decides between pause and drop
-
-
-@dataclass
-class Thread:
-    """One program thread."""
-
-    pc: int
-    stack: list[int] = field(default_factory=list)
-    wait_until: float = -1.0
-    wait: str = ""
 
 
 class CardModel(Interpreter):
@@ -57,7 +47,7 @@ class CardModel(Interpreter):
     load_torque_n_m : sequence of float, optional
         Constant external torque per axis (gravity load), in axis order.
     load_model : PlatformLoad, optional
-        Computes the legs' load torques from their true positions (see ``emulator.load``).
+        Computes the legs' load torques from their true positions (see ``servo.load``).
     leg_axes : tuple of str
         Card axis of each leg, for the load model and the legs' start and stops.
     start_counts : sequence of float, optional
@@ -287,6 +277,8 @@ class CardModel(Interpreter):
                 if stmt.kind == "command" and stmt.name in ("JP", "JS", "EN", "RE", "RI", "WC", "WT", "AM", "MC",
                                                              "ZS"):
                     raise CardError("program_only")
+                if len(part.strip()) > self.profile["program.command_chars"]:
+                    raise CardError("command_length", f"{len(part.strip())} characters")
                 if not self._execute(stmt, None):
                     self._blocked = parts[k:]  # waits (a CD with the contour buffer full)
                     return
@@ -465,6 +457,8 @@ class CardModel(Interpreter):
         if ax.fault:
             return
         ax.fault = kind
+        if kind == "poserr":
+            ax.stop_code = 8
         if kind == "poserr" and ax.oe:
             ax.servo_on = False
         ax.profiling = False
@@ -476,10 +470,20 @@ class CardModel(Interpreter):
         if not self.rec_period or self.sample % self.rec_period:
             return
         for name, src in zip(self.rec_arrays, self.rec_sources, strict=True):
-            self.arrays[name][self.rec_ptr % self.arrays[name].size] = self._expr(src)
+            self.arrays[name][self.rec_ptr % self.arrays[name].size] = self._recorded(src)
         self.rec_ptr += 1
         if self.rec_count > 0 and self.rec_ptr >= self.rec_count:
             self.rec_period = 0
+
+    def _recorded(self, source: str) -> float:
+        """What the recorder stores for a source: its value, but the torque in DAC units scaled to
+        the profile's ``format.record_torque_full_scale`` (DMC-41x3 RD: +-32767 is +-10 V),
+        whatever ``TT`` prints."""
+        text = source.strip()
+        if len(text) == 4 and text.startswith("_TT") and text[3] in self.axes:
+            half = 2 ** (self.profile["servo.dac_bits"] - 1)
+            return float(round(self.axes[text[3]].lsb * self.profile["format.record_torque_full_scale"] / half))
+        return self._expr(text)
 
     # -- inspection (tests, ground truth) ---------------------------------------------------------
     def state(self) -> dict[str, Any]:

@@ -60,9 +60,9 @@ def build_model(options: dict[str, str], profile: CardProfile | None = None) -> 
     from pathlib import Path
 
     from yterm_gen.card import default_card_path, load_card_profile
-    from yterm_gen.emulator.load import PlatformLoad
     from yterm_gen.platform import load_platform
     from yterm_gen.resources import default_platform_path
+    from yterm_gen.servo.load import PlatformLoad
     from yterm_gen.servo.model import axis_parameters
     from yterm_gen.servo_file import apply_to_profile, read_servo_file
 

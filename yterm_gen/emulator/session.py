@@ -21,15 +21,17 @@ from yterm_gen.errors import YtgenError
 def run_compiled(client: Any, model: Any, compiled: Compiled) -> dict[str, Any]:
     """Upload a compiled program to an emulated card and run it with ``ytgen run``'s own code, on
     the card's clock; returns ``run_program``'s result."""
-    from yterm_gen.link.run import run_program
+    from yterm_gen.link.run import read_back, run_program
     from yterm_gen.link.upload import upload
 
     with tempfile.TemporaryDirectory() as tmp:
         for name, content in compiled.files.items():
             (Path(tmp) / name).write_bytes(content)
         upload(client, compiled.files[f"{compiled.name}.dmc"].decode("ascii"), park=compiled.manifest["park"])
-        return run_program(client, Path(tmp) / f"{compiled.name}.manifest.json", confirm=lambda: True,
-                           clock=lambda: model.sample * model.dt)
+        result = run_program(client, Path(tmp) / f"{compiled.name}.manifest.json", confirm=lambda: True,
+                             clock=lambda: model.sample * model.dt)
+        read_back(client, result, clock=lambda: model.sample * model.dt)
+        return result
 
 
 def run_emulated(compiled: Compiled, folder: Path, *, platform_path: Path | None = None,

@@ -8,6 +8,13 @@ lines (ending CR LF) come before the ``:``. After a ``?`` the client asks ``TC1`
 :class:`CardCommandError` with the card's code and text. Bytes with the MSB set are unsolicited
 output (``CW 1``): they are stripped of the flag and routed to :attr:`CardClient.unsolicited`,
 never to the reply parser. Every wait has a deadline; every byte on the wire is logged at DEBUG.
+
+Deadlines count the line. A port takes bytes faster than the line carries them (a serial device
+server's TCP socket, a pty, a driver's buffer), so a reply cannot start before what was written
+has reached the card: the client keeps the time at which its last byte is on the card
+(``bits_per_char / baud`` a character) and starts a reply's deadline there, and adds the line time
+of the reply's expected size (a listing, an array upload). After a timeout the link drains until
+the card is quiet, for as long as the reply it gave up on could still take.
 """
 
 from __future__ import annotations
@@ -80,9 +87,14 @@ class CardClient:
     """
 
     def __init__(self, port: str | serial.SerialBase, *, baudrate: int = 19200, timeout: float = 2.0,
-                 rtscts: bool = True) -> None:
+                 rtscts: bool = True, bits_per_char: int = 10) -> None:
         self._io = port if isinstance(port, serial.SerialBase) else open_port(port, baudrate, rtscts=rtscts)
         self.timeout = timeout
+        baud = float(getattr(self._io, "baudrate", 0) or baudrate)
+        #: Line time of one character [s].
+        self.char_time = bits_per_char / baud
+        self._wire_free = 0.0   # when the last byte written is on the card (monotonic clock)
+        self._owed_s = 0.0      # line time of a reply given up on (drained by the resynchronisation)
         self.unsolicited = bytearray()
         self.on_unsolicited: Callable[[bytes], None] | None = None
         self._pending = bytearray()
@@ -101,13 +113,22 @@ class CardClient:
 
     # -- wire ---------------------------------------------------------------------------------
     def write(self, data: bytes) -> None:
-        """Send raw bytes (logged)."""
+        """Send raw bytes (logged); note when they will have reached the card."""
         log.debug("TX %r", data)
         try:
             self._io.write(data)
             self._io.flush()
         except serial.SerialException as exc:
             raise CardLinkError(f"write failed: {exc}") from None
+        self._wire_free = max(time.monotonic(), self._wire_free) + len(data) * self.char_time
+
+    def line_time(self, chars: int) -> float:
+        """Seconds the line takes to carry ``chars`` characters."""
+        return chars * self.char_time
+
+    def on_wire_s(self) -> float:
+        """Seconds until what was written has reached the card (0 when it has)."""
+        return max(0.0, self._wire_free - time.monotonic())
 
     def _read_byte(self, deadline: float) -> int | None:
         """The next reply byte, or None once ``deadline`` has passed, however much the card sends.
@@ -160,15 +181,21 @@ class CardClient:
         if self._stale:
             self.resync()
 
-    def drain(self, quiet_reads: int = 4, max_reads: int = 200) -> bytes:
+    def drain(self, quiet_reads: int = 4, max_reads: int | None = None) -> bytes:
         """Read until the line has been quiet for ``quiet_reads`` consecutive reads; return what came.
 
         Quiet is counted in empty reads of the port's own timeout, not in wall time, so that it
-        means the same on a real line and on the emulator's virtual clock.
+        means the same on a real line and on the emulator's virtual clock. A card that keeps
+        talking is read for as long as the reply given up on could take on the line (and what is
+        still on its way to the card), plus ten seconds; ``max_reads`` bounds the reads instead.
         """
         got = bytearray(self._route(self._pending))
         self._pending.clear()
         empty = 0
+        if max_reads is None:
+            read_s = float(getattr(self._io, "timeout", None) or 0.05)
+            max_reads = max(200, int((self._owed_s + self.on_wire_s() + 10.0) / read_s))
+        self._owed_s = 0.0
         for _ in range(max_reads):
             try:
                 chunk = self._io.read(max(1, self._io.in_waiting))
@@ -219,7 +246,7 @@ class CardClient:
         self._token = (self._token % 9000) + 1
         token = 1000 + self._token
         self.write(f"MG {token}\r".encode("ascii"))
-        deadline = time.monotonic() + self.timeout
+        deadline = max(time.monotonic(), self._wire_free) + self.timeout
         line = bytearray()
         while True:
             b = self._read_byte(deadline)
@@ -242,14 +269,19 @@ class CardClient:
             self._stale = True
             raise CardLinkError(f"no acknowledgement after the resynchronising MG {token}")
 
-    def _reply(self, command: str, expected: int, strip: bool = True, overall_s: float | None = None) -> list[str]:
+    def _reply(self, command: str, expected: int, strip: bool = True, overall_s: float | None = None,
+               reply_chars: int = 0) -> list[str]:
         """Collect ``expected`` acknowledgements; return the data lines before them.
 
-        ``overall_s`` (default the client's timeout) bounds the whole reply: a card that keeps
-        sending cannot hold the host past it. A timeout marks the link for resynchronisation.
+        The deadline starts once what was written has reached the card, and is the client's
+        timeout (or ``overall_s``) plus the line time of ``reply_chars`` (the reply's expected
+        size): a card that keeps sending cannot hold the host past it. A timeout marks the link
+        for resynchronisation. End-of-text characters (Ctrl-Z after ``QU``, Ctrl-Q, Ctrl-D) are
+        not data and are dropped.
         """
-        limit = self.timeout if overall_s is None else overall_s
-        deadline = time.monotonic() + limit
+        limit = (self.timeout if overall_s is None else overall_s) + self.line_time(reply_chars)
+        start = max(time.monotonic(), self._wire_free)
+        deadline = start + limit
         lines: list[str] = []
         current = bytearray()
         acks = 0
@@ -257,7 +289,10 @@ class CardClient:
             b = self._read_byte(deadline)
             if b is None:
                 self._stale = True
-                raise CardLinkError(f"no reply to {command!r} within {limit:g} s")
+                self._owed_s = self.line_time(reply_chars)
+                raise CardLinkError(f"no reply to {command!r} within {limit:g} s of reaching the card")
+            if b in _END_OF_TEXT:
+                continue
             if not current and b == ord(":"):
                 acks += 1
                 continue
@@ -272,7 +307,7 @@ class CardClient:
         return lines
 
     # -- commands -------------------------------------------------------------------------------
-    def send(self, command: str, overall_s: float | None = None) -> list[str]:
+    def send(self, command: str, overall_s: float | None = None, reply_chars: int = 0) -> list[str]:
         """Send one command line (statements separated by ``;``); return its data lines.
 
         Parameters
@@ -280,7 +315,9 @@ class CardClient:
         command : str
             The line, without terminator.
         overall_s : float, optional
-            Deadline of the whole reply (long listings); the client's timeout by default.
+            Deadline of the reply once the line has reached the card; the client's timeout by default.
+        reply_chars : int
+            The reply's expected size [characters]: its line time is added to the deadline.
 
         Returns
         -------
@@ -291,10 +328,32 @@ class CardClient:
         self._ready()
         self.write(command.encode("ascii") + b"\r")
         try:
-            return self._reply(command, expected, overall_s=overall_s)
+            return self._reply(command, expected, overall_s=overall_s, reply_chars=reply_chars)
         except _Refused:
             code, text = self.tell_code()
             raise CardCommandError(command, code, text) from None
+
+    def send_first(self, command: str) -> str:
+        """Send a line at once, before any resynchronisation, then read its reply; say how it went.
+
+        For the stop: the line must reach the card even when the link owes stale replies, and the
+        host must still learn whether the card took it. Returns ``accepted``, ``refused: TC1 ...``
+        or ``no reply (...)``; never raises for the card's answer (a write that fails raises).
+        """
+        self.write(command.encode("ascii") + b"\r")
+        try:
+            self._reply(command, _count_statements(command))
+        except _Refused:
+            try:
+                code, text = self.tell_code()
+            except CardLinkError as exc:
+                self._stale = True
+                return f"refused (TC1 unreadable: {exc})"
+            return f"refused: TC1 {code} {text}"
+        except CardLinkError as exc:
+            self._stale = True
+            return f"no reply ({exc})"
+        return "accepted"
 
     def send_raw(self, command: str) -> list[str]:
         """As :meth:`send`, with the data lines as the card printed them (leading blanks kept)."""
@@ -305,6 +364,19 @@ class CardClient:
         except _Refused:
             code, text = self.tell_code()
             raise CardCommandError(command, code, text) from None
+
+    def upload_array(self, name: str, count: int) -> list[float]:
+        """``QU name[],0,count-1,1``: the first ``count`` elements of an array.
+
+        The deadline allows the whole upload its time on the line (17 characters a value at most:
+        sign, ten digits, point, four decimals, comma).
+        """
+        command = f"QU {name}[],0,{count - 1},1"
+        text = ",".join(self.send(command, reply_chars=17 * count + 8))
+        try:
+            return [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise CardLinkError(f"{command!r} returned values that are not numbers: {text[:60]!r}") from None
 
     def query(self, command: str) -> str:
         """Send a command that returns one data line; return it."""
@@ -339,6 +411,10 @@ class CardClient:
         """Drop anything waiting on the line."""
         self._pending.clear()
         self._io.reset_input_buffer()
+
+
+#: Characters that end a text reply (``QU``'s Ctrl-Z; Ctrl-Q and Ctrl-D of array transfers).
+_END_OF_TEXT = frozenset({0x1A, 0x11, 0x04})
 
 
 class _Refused(Exception):

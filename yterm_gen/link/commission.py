@@ -48,6 +48,12 @@ PROBES = {
     "program.line_chars": "downloads with a line of N and N+1 characters",
     "program.labels": "downloads of N and N+1 labels",
     "program.name_chars": "assignments to names of N and N+1 characters",
+    "arithmetic.overflow": "MG 2147483647+1: wrapped, saturated or refused",
+    "behaviour.st_ends_contour": "on the free probe axis: SH, CM, DT 8, CD 0, ST, then PR 0;BG: accepted or TC 18",
+    "behaviour.dt_applies": "zero records on the probe axis, DT 8 with one record buffered, then DT 5: how long the "
+                            "buffered record plays (TIME in a program)",
+    "format.record_torque_full_scale": "RD _TT of an axis whose motor is on, against TT read at the same time",
+    "behaviour.limit_switch_at_stop": "_LR and _LF of every leg's axis with the platform parked",
 }
 
 
@@ -85,7 +91,7 @@ def _try(result: Commissioning, key: str, probe: Callable[[], None]) -> None:
 
 def commission(client: CardClient, profile: CardProfile, *, time_probe_s: float = 60.0,
                clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] | None = None,
-               torque_axis: str = "A") -> Commissioning:
+               torque_axis: str = "A", probe_axis: str = "H", leg_axes: str = "ABCDEF") -> Commissioning:
     """Run every probe; nothing moves.
 
     Parameters
@@ -100,6 +106,11 @@ def commission(client: CardClient, profile: CardProfile, *, time_probe_s: float 
         Host clock, and a wait that keeps reading the line (default: the client's ``poll``).
     torque_axis : str
         Axis whose torque is read if its motor is on.
+    probe_axis : str
+        An axis without a leg (the 8-axis card has two), whose servo the contour probes switch on:
+        no leg moves, and none is held.
+    leg_axes : str
+        The legs' axes, whose limit switches are read (with the platform parked).
 
     Returns
     -------
@@ -119,6 +130,13 @@ def commission(client: CardClient, profile: CardProfile, *, time_probe_s: float 
     _try(r, "behaviour.xq_restarts_thread", lambda: _xq_restart(client, r, sleep))
     _try(r, "behaviour.bg_in_contour", lambda: _contour_program(client, profile, r, sleep))
     _try(r, "contour.buffer_segments", lambda: _contour_buffer(client, profile, r, clock, sleep))
+    _try(r, "arithmetic.overflow", lambda: _overflow(client, r))
+    _try(r, "behaviour.st_ends_contour", lambda: _stop_in_contour(client, profile, r, probe_axis, sleep))
+    _try(r, "behaviour.dt_applies", lambda: _dt_applies(client, profile, r, probe_axis, sleep))
+    _try(r, "format.record_torque_full_scale",
+         lambda: _recorded_torque(client, profile.with_facts({k: v for k, v in r.facts.items()
+                                                              if k == "format.torque_unit"}), r, torque_axis, sleep))
+    _try(r, "behaviour.limit_switch_at_stop", lambda: _limit_switches(client, r, leg_axes))
     _try(r, "error codes", lambda: _codes(client, r))
     _try(r, "servo.sample_period", lambda: _sample_period(client, r, time_probe_s, clock, sleep))
     halt(client, profile["program.threads"])
@@ -364,6 +382,116 @@ def _contour_buffer(client: CardClient, profile: CardProfile, r: Commissioning, 
     client.tell_code()
     client.send("DT 0;CD 0")
     sleep(2.0 * segment_s)
+
+
+def _overflow(client: CardClient, r: Commissioning) -> None:
+    try:
+        text = _mg(client, "2147483647+1").strip()
+    except CardCommandError as exc:
+        r.settle("arithmetic.overflow", "error", f"MG 2147483647+1 refused (TC {exc.code} {exc.text})")
+        return
+    value = float(text)
+    if value < 0:
+        r.settle("arithmetic.overflow", "wrap", f"MG 2147483647+1 -> {text}")
+    elif value >= 2147483647:
+        r.settle("arithmetic.overflow", "saturate", f"MG 2147483647+1 -> {text}")
+    else:
+        r.leave("arithmetic.overflow", f"MG 2147483647+1 -> {text}: none of the modelled readings")
+
+
+def _stop_in_contour(client: CardClient, profile: CardProfile, r: Commissioning, axis: str,
+                     sleep: Callable[[float], None]) -> None:
+    dt = int(profile["contour.dt_max"])
+    client.send(f"SH {axis}")
+    try:
+        client.send(f"CM {axis}")
+        client.send(f"DT {dt}")
+        client.send("CD " + _on_axis(profile, axis, "0"))
+        sleep(0.05)
+        client.send(f"ST {axis}")
+        sleep(0.2)
+        try:
+            client.send("PR " + _on_axis(profile, axis, "0"))
+            client.send(f"BG {axis}")
+            r.settle("behaviour.st_ends_contour", True, f"after ST {axis} in contour mode, PR 0;BG {axis} accepted")
+        except CardCommandError as exc:
+            if exc.code != 18:
+                r.leave("behaviour.st_ends_contour", f"PR 0;BG {axis} after ST refused with TC {exc.code} {exc.text}")
+                return
+            r.settle("behaviour.st_ends_contour", False, f"after ST {axis} in contour mode, BG refused with TC 18")
+            client.send("DT 0;CD " + _on_axis(profile, axis, "0"))
+            sleep((1 << dt) * float(profile["servo.sample_period"]) + 0.2)
+    finally:
+        client.send(f"MO {axis}")
+
+
+def _dt_applies(client: CardClient, profile: CardProfile, r: Commissioning, axis: str,
+                sleep: Callable[[float], None]) -> None:
+    zero = _on_axis(profile, axis, "0")
+    # Three zero records at DT 8 with DT 5 sent while the second waits in the buffer: the time from
+    # the moment the third is taken to the moment a fourth is (the second's or the third's play) tells
+    # whether the DT belongs to the next record (record: 256 samples) or to what plays next (play).
+    lines = ["#YTD", "YD1=-1;YD2=-1", f"CM {axis}", "DT 8", f"CD {zero}", f"CD {zero}", "DT 5", f"CD {zero}",
+             "YD1=TIME", f"CD {zero}", "YD2=TIME", "DT 0", f"CD {zero}", "EN"]
+    _run_program(client, lines, "#YTD", 0, 1.5, sleep)
+    d1, d2 = client.query_number("MG YD1"), client.query_number("MG YD2")
+    ticks = (d2 - d1) / float(profile["timing.time_ticks_per_sample"])
+    if d1 < 0 or d2 < 0:
+        r.leave("behaviour.dt_applies", "the probe program did not finish")
+    elif abs(ticks - 256) < 24:
+        r.settle("behaviour.dt_applies", "record", f"the record buffered before DT 5 played {ticks:.0f} samples")
+    elif abs(ticks - 32) < 24:
+        r.settle("behaviour.dt_applies", "play", f"the record buffered before DT 5 played {ticks:.0f} samples")
+    else:
+        r.leave("behaviour.dt_applies", f"the buffered record played {ticks:.0f} samples: neither 256 nor 32")
+
+
+def _recorded_torque(client: CardClient, profile: CardProfile, r: Commissioning, axis: str,
+                     sleep: Callable[[float], None]) -> None:
+    if client.query_number(f"MG _MO{axis}") != 0:
+        r.leave("format.record_torque_full_scale", f"motor {axis} is off; switch on a loaded axis (home the "
+                "platform) and commission again to record its torque")
+        return
+    # TT in the unit the profile says (commissioned just before): volts, or DAC units of the DAC's range.
+    to_volts = (1.0 if profile["format.torque_unit"] == "volts"
+                else float(profile["servo.dac_range_v"]) / 2 ** (profile["servo.dac_bits"] - 1))
+    volts = client.query_number(f"MG _TT{axis}") * to_volts
+    if abs(volts) < 0.05:
+        r.leave("format.record_torque_full_scale", f"TT{axis} reads {volts:g} V: too small to scale the recorder "
+                "against (load the axis more)")
+        return
+    client.send("DM YQT[16]")
+    try:
+        client.send(f"RA YQT[];RD _TT{axis};RC 1,16")
+        sleep(0.2)
+        volts = 0.5 * (volts + client.query_number(f"MG _TT{axis}") * to_volts)
+        values = client.upload_array("YQT", 16)
+    finally:
+        client.send("RC 0;DA YQT[]")
+    recorded = sorted(values)[len(values) // 2]
+    scale = recorded / volts * float(profile["servo.dac_range_v"])
+    known = min((32767, 8097), key=lambda k: abs(scale / k - 1.0))  # DMC-41x3 RD; DMC-1600 RD
+    if abs(scale / known - 1.0) < 0.05:
+        r.settle("format.record_torque_full_scale", known, f"RD _TT{axis} stored {recorded:g} for TT {volts:.4f} V "
+                 f"({scale:.0f} for {profile['servo.dac_range_v']:g} V)")
+    else:
+        r.leave("format.record_torque_full_scale", f"RD _TT{axis} stored {recorded:g} for TT {volts:.4f} V "
+                f"({scale:.0f} full scale): none of the documented scales")
+
+
+def _limit_switches(client: CardClient, r: Commissioning, axes: str) -> None:
+    active = [f"{a}{'-' if client.query_number(f'MG _LR{a}') == 0 else ''}{'+' if client.query_number(f'MG _LF{a}') == 0 else ''}"
+              for a in axes]
+    tripped = [t for t in active if len(t) > 1]
+    r.settle("behaviour.limit_switch_at_stop", any(t.endswith("-") for t in tripped),
+             "with the platform parked (it must be): " + (f"active switches {', '.join(tripped)}" if tripped
+                                                            else "no limit switch active"))
+
+
+def _on_axis(profile: CardProfile, axis: str, value: str) -> str:
+    """Positional arguments with ``value`` at ``axis`` only."""
+    axes = profile["servo.axes"]
+    return ",".join(value if a == axis else "" for a in axes[: axes.index(axis) + 1])
 
 
 def _codes(client: CardClient, r: Commissioning) -> None:

@@ -6,10 +6,13 @@ flag and every register at its park). Then the host turns the servos on (``SH``:
 never do, docs/safety.md) and starts the program. Every streamed line is kept with a host
 timestamp, and a heartbeat renews the card's watchdog. The run ends on the program's end message,
 on a fault (the card stops and parks by itself), or at a deadline. Ctrl-C, SIGTERM, SIGHUP, a
-deadline or a link error take the one stop of every fault path: ``ST``, then ``XQ #YSTOP,0``, the
-program's own controlled stop and descent to the park. The record says what the card reports
-afterwards, never what was tried. After the run, the logging arrays (if the program logged to
-arrays) are uploaded with ``QU``.
+deadline or a link error take the one stop of every fault path: ``HX 0``, ``ST``, then
+``XQ #YSTOP,0`` (a halted thread started at the stop, the documented use of ``XQ``), the
+program's own controlled stop and descent to the park. The run also ends when the card reports
+that its own stop ended (``PARKED``, ``HOLDING``, ``MOTORS OFF``), whatever printed it. The record
+says what the card reports afterwards, never what was tried. After the run, the logging arrays
+(if the program logged to arrays) are uploaded with ``QU`` by :func:`read_back`, once the run's
+record is on disk: a readback that fails keeps the run.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
 from yterm_gen.link.client import CardClient
 from yterm_gen.link.upload import away_from_park, program_lines, verify
@@ -35,6 +39,14 @@ FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG
 REFUSALS = ("YTGEN NOT HOMED", "YTGEN NO SERVO", "YTGEN NO CONTOUR DATA")
 #: How the card's stop ends: parked (motors off on the stops), holding (servos on), or nothing held.
 STOP_MESSAGES = ("YTGEN PARKED", "YTGEN HOLDING", "YTGEN MOTORS OFF")
+#: What the operator does next, after each ending of the card's stop (docs/safety.md).
+NEXT_STEP = {
+    "YTGEN PARKED": "the platform rests on its stops with the motors off; find the cause in card.log before the next run",
+    "YTGEN HOLDING": "the card holds the platform with the servos on where it stopped; do not turn the motors off "
+                     "(the legs back-drive); find the cause in card.log, then lower it as docs/safety.md says",
+    "YTGEN MOTORS OFF": "every motor was already off: the legs rest wherever the platform's weight took them; check "
+                        "the platform, then home it before the next run",
+}
 #: Heartbeat period: well inside the shortest watchdog the compiler allows (0.5 s).
 HEARTBEAT_S = 0.2
 
@@ -178,7 +190,7 @@ def describe_state(state: dict[str, Any], axes: str) -> str:
 
 def host_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture, record: dict[str, Any],
               clock: Callable[[], float] = time.monotonic) -> list[str]:
-    """The host's side of the one fault reaction: ``ST``, then the program's stop (``XQ #YSTOP,0``).
+    """The host's side of the one fault reaction: ``HX 0;ST``, then the program's stop (``XQ #YSTOP,0``).
 
     The card stops every axis at its DC with the servos on, lowers the platform to the park and
     turns the motors off there (or holds, servos on, where it cannot). This waits for the card's
@@ -190,14 +202,12 @@ def host_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture,
         # Written before any reply is read: a line that garbles or floods the replies must not
         # keep the stop from reaching the card.
         try:
-            client.write(f"ST {axes}\r".encode("ascii"))
-            client.write(b"YSTN=0;XQ #YSTOP,0\r")
+            answer = client.send_first(f"HX 0;ST {axes};YSTN=0;XQ #YSTOP,0")
         except YtgenError as exc:
             said.append(f"the stop could not be sent ({exc}); the card's watchdog stops and parks the platform "
                         f"within {manifest['park']['watchdog_s']:g} s of the last heartbeat if its program runs")
             return said
-        client.mark_stale()  # their acknowledgements are read (or dropped) by the resynchronisation
-        said.append("sent ST, XQ #YSTOP,0")
+        said.append(f"sent HX 0, ST, XQ #YSTOP,0: {answer}")
         said.append(_await_stop(client, manifest, capture, clock))
         try:
             said.append(describe_state(card_state(client, manifest), axes))
@@ -229,6 +239,27 @@ def expected_duration(manifest: dict[str, Any]) -> float:
         return float(manifest["expected_s"])
     contour = manifest["contour"]["end_sample"] * manifest["card_profile"]["sample_period_s"]
     return float(contour + 2.0 * manifest["moves"]["lead"]["time_s"] + 2.0 * manifest["park"]["landing_s"])
+
+
+#: TIME counts up to 2^31 - 1 and then rolls over (DMC-41x3 TIME: after about 24 days).
+TIME_MAX = 2**31 - 1
+
+
+def check_clock(client: CardClient, manifest: dict[str, Any]) -> None:
+    """Refuse a run that could see the card's ``TIME`` roll over.
+
+    The log's time (``TIME-YT0``) and a streamed contour's feed check (``TIME-YC0``) assume that
+    TIME does not roll over during the run; a card powered for about 24 days would. The margin is
+    twice the run's expected length plus an hour.
+    """
+    profile = manifest["card_profile"]
+    ticks_per_s = profile.get("time_ticks_per_sample", 1.0) / profile["sample_period_s"]
+    now = client.query_number("MG TIME")
+    needed = (2.0 * expected_duration(manifest) + 3600.0) * ticks_per_s
+    if now + needed > TIME_MAX:
+        days = (TIME_MAX - now) / ticks_per_s / 86400.0
+        raise RunError(f"the card's clock (TIME {now:.0f}) rolls over in {days:.2f} days, within this run's margin; "
+                       "power-cycle the card (then home it) before running; nothing moved")
 
 
 def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
@@ -296,6 +327,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         from yterm_gen.link.feed import records_from_manifest
 
         records = records_from_manifest(manifest, manifest_path.parent)
+    check_clock(client, manifest)
     if not homing:
         check_homed(client, manifest)
     if not confirm():
@@ -315,6 +347,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     feed = None
     try:
         try:
+            # Thread 0 may still wait in #PARKED from an earlier run of this program: halted, so
+            # that XQ starts it (XQ on a running thread is not documented).
+            client.send("HX 0")
             for command in manifest.get("before_servo", []):
                 client.send(command)
             client.send(f"SH {axes}")
@@ -332,6 +367,15 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     record["stop"] = [describe_state(card_state(client, manifest), axes)]
                     break
                 fault = next((m for m in FAULT_MESSAGES if m in joined), None)
+                ended = next((m for m in STOP_MESSAGES if m in joined), None)
+                if ended and not fault:
+                    # The card's stop ended without a fault message the host read (a hold after
+                    # the landing found a leg off its stop, or a message lost on the line).
+                    status = f"stopped: {ended}"
+                    record["errors"].append(f"the card reported {ended} during the run")
+                    record["stop"] = [f"the card reports {ended}", describe_state(card_state(client, manifest), axes),
+                                      NEXT_STEP[ended]]
+                    break
                 if fault:
                     status = f"fault: {fault}"
                     record["errors"].append(fault)
@@ -373,12 +417,36 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         record["feed"] = feed.summary()
     record["status"] = status
     record["log_lines"] = len(capture.lines)
-    arrays_csv = None
     log = manifest.get("logging", {})
-    if status == "done" and log.get("strategy") in ("arrays", "record") and log["arrays"]:
-        arrays_csv = _collect_arrays(client, log, manifest["card_profile"]["torque_unit"])
-    return {"card.log": capture.text(), "arrays.csv": arrays_csv, "manifest": manifest, "run": record,
+    pending = status == "done" and log.get("strategy") in ("arrays", "record") and bool(log["arrays"])
+    if pending:
+        record["readback"] = "pending"
+    return {"card.log": capture.text(), "arrays.csv": None, "manifest": manifest, "run": record,
             "status": status, "feed.csv": feed.csv() if feed is not None else None}
+
+
+def read_back(client: CardClient, result: dict[str, Any], clock: Callable[[], float] = time.monotonic) -> None:
+    """Upload the logging arrays of a completed run into ``result`` (``arrays.csv``), if it has any.
+
+    Called after the run's record is on disk: at 19 200 baud three arrays of 2 600 elements take
+    about a minute and a half, and a link that fails meanwhile must not cost the run. The run
+    record says how the readback went (``readback``: ``done`` with its time, or the error);
+    a failure raises after recording it.
+    """
+    record = result["run"]
+    if record.get("readback") != "pending":
+        return
+    manifest = result["manifest"]
+    log = manifest["logging"]
+    t0 = clock()
+    try:
+        result["arrays.csv"] = _collect_arrays(client, log, logged_torque_unit(log, manifest["card_profile"]))
+    except YtgenError as exc:
+        record["readback"] = f"failed: {exc}"
+        raise RunError(f"the run completed, but reading its arrays back failed ({exc}); the run folder keeps "
+                       "the log and the record") from None
+    record["readback"] = "done"
+    record["readback_s"] = round(clock() - t0, 3)
 
 
 def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture, clock: Callable[[], float],
@@ -419,7 +487,6 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
     side : dict, optional
         The manifest's side files by name (:func:`~yterm_gen.manifest.side_files`).
     """
-    import json
 
     (folder / "card.log").write_text(result["card.log"])
     if result["arrays.csv"] is not None:
@@ -429,7 +496,12 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
     (folder / "manifest.json").write_text(manifest_text)
     for name, data in (side or {}).items():
         (folder / name).write_bytes(data)
-    (folder / "run.json").write_text(json.dumps(result["run"], indent=2, sort_keys=True) + "\n")
+    (folder / "run.json").write_bytes(run_json(result["run"]))
+
+
+def run_json(record: dict[str, Any]) -> bytes:
+    """``run.json``'s content."""
+    return (json.dumps(record, indent=2, sort_keys=True) + "\n").encode("utf-8")
 
 
 def _collect_arrays(client: CardClient, log: dict[str, Any], torque_unit: str) -> str:
@@ -437,8 +509,7 @@ def _collect_arrays(client: CardClient, log: dict[str, Any], torque_unit: str) -
 
     cols = []
     for name in log["arrays"]:
-        values = client.query(f"QU {name}[],0,{log['samples'] - 1},1")
-        cols.append([float(v) for v in values.split(",")])
+        cols.append(client.upload_array(name, log["samples"]))
     headers = ["time (card ticks)" if c == "time" else f"{c} ({column_unit(c, torque_unit)})" for c in log["columns"]]
     if log["strategy"] == "record":
         # The recorder samples every 2^n servo periods from RC on: its sample index is the clock.

@@ -122,13 +122,11 @@ class DownloadBroken(CardLinkError):
 def listing(client: CardClient, expected_chars: int = 0) -> list[str]:
     """The program the card holds, from ``LS`` (``N line`` per line).
 
-    The reply's deadline grows with the program (twice its time on the line, plus the client's
+    The reply's deadline grows with the program (its time on the line, plus the client's
     timeout), so that a long listing is not cut short and a stalled one still ends.
     """
-    baud = float(getattr(client._io, "baudrate", 0) or 9600)
-    overall = client.timeout + 2.0 * expected_chars * 10.0 / baud
     out = []
-    for row in client.send("LS", overall_s=overall):
+    for row in client.send("LS", reply_chars=expected_chars):
         number, _, text = row.partition(" ")
         if not number.isdigit():
             raise CardLinkError(f"unexpected LS line {row!r}")
@@ -237,8 +235,7 @@ def download_arrays(client: CardClient, names: list[str], cols: list[list[int]],
 def verify_arrays(client: CardClient, names: list[str], cols: list[list[int]]) -> None:
     """Compare the card's arrays with the data file; raise on the first difference."""
     for name, col in zip(names, cols, strict=True):
-        text = client.query(f"QU {name}[],0,{len(col) - 1},1")
-        held = [float(v) for v in text.split(",")]
+        held = client.upload_array(name, len(col))
         for i, (want, got) in enumerate(zip(col, held, strict=False)):
             if abs(want - got) > 1e-6:
                 raise CardLinkError(f"array verification failed at {name}[{i}]: sent {want}, the card holds {got:g}")

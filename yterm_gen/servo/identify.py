@@ -153,12 +153,17 @@ def read_run(folder: Path) -> LegRecord:
     arrays = folder / "arrays.csv"
     if not arrays.exists():
         raise IdentifyError(f"{arrays}: missing; the recorded arrays are read back by ytgen run at the end of the run")
-    data = read_card_arrays(arrays, log, 1.0, sp, man["card_profile"]["torque_unit"])
+    from yterm_gen.compiler.plan import logged_torque_unit
+
+    card = man["card_profile"]
+    data = read_card_arrays(arrays, log, 1.0, sp, logged_torque_unit(log, card))
     cols = {c: data.values[:, i] for i, c in enumerate(data.columns)}
-    volts = cols[f"torque_{axis}"]
-    if man["card_profile"]["torque_unit"] != "volts":
-        raise IdentifyError(f"{folder}: torque recorded in DAC units; identify reads the card's torque in volts "
-                            "(card profile format.torque_unit)")
+    if "record_torque_full_scale" not in card or "dac_range_v" not in card:
+        raise IdentifyError(f"{folder}: the manifest does not say the recorder's torque scale (compiled by an "
+                            "earlier ytgen); recompile the excitation and run it again")
+    # The recorder stores DAC units, +-full scale for +-the DAC range (card profile
+    # format.record_torque_full_scale), whatever TT prints.
+    volts = cols[f"torque_{axis}"] * (float(card["dac_range_v"]) / float(card["record_torque_full_scale"]))
     g = man["gains"]
     return LegRecord(int(ident["leg"]), axis, data.card_ticks * sp, cols[f"pos_{axis}"], cols[f"err_{axis}"], volts,
                      float(g["kp"]), float(g["kd"]), float(g["ki"]), sp,

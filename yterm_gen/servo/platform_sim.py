@@ -4,7 +4,7 @@ This is the "platform model" of the thesis's Table 3.2: a commanded pose goes th
 kinematics to encoder counts, is interpolated to the servo rate as the card's contour would do,
 and drives six :class:`~yterm_gen.servo.model.AxisSimulator` axes (card PID, DAC clip, motor,
 screw, reflected load) under the platform's inverse-dynamics load torques
-(:class:`~yterm_gen.emulator.load.PlatformLoad`). The quantised encoder readings go back through
+(:class:`~yterm_gen.servo.load.PlatformLoad`). The quantised encoder readings go back through
 direct kinematics to the pose the passenger actually feels.
 
 It serves two purposes: the Sensor-State Controller in cascade loops closes its loop on it
@@ -21,9 +21,9 @@ from kinematics import leg_lengths, rpy_to_matrix
 from kinematics.fk import newton_solve
 from kinematics.rotation import matrix_to_rpy
 from yterm_gen.card import CardProfile
-from yterm_gen.emulator.load import PlatformLoad
 from yterm_gen.errors import InputError
 from yterm_gen.platform import Platform
+from yterm_gen.servo.load import PlatformLoad
 from yterm_gen.servo.model import AxisSimulator, CardGains, axis_parameters
 
 FloatArray = NDArray[np.float64]
