@@ -527,3 +527,49 @@ def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -
     assert fit2.missing == 2 and fit2.extra >= 1
     with pytest.raises(InputError):
         align(card_t, np.sort(np.random.default_rng(0).uniform(edges[0], edges[-1], edges.size)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("st_ends_contour", [True, False])
+def test_the_fault_stop_lands_from_the_raised_platform(tmp_path, st_ends_contour: bool) -> None:  # type: ignore[no-untyped-def]
+    """Ctrl-C where the combined sequence has the legs highest (the fault stop's old formula wrapped
+    past 2^31 there and held the platform up): on the range-enforcing card it lands, legs together,
+    whether or not ST ends contour mode on the card (behaviour.st_ends_contour)."""
+    from yterm_gen.link.run import run_program
+    from yterm_gen.platform import load_platform
+
+    card = tmp_path / "card.toml"
+    card.write_text(default_card_path().read_text().replace(
+        "st_ends_contour = { value = true,", f"st_ends_contour = {{ value = {str(st_ends_contour).lower()},"))
+    opts = CompileOptions(default_platform_path(), card, default_gains_path(), resource_dir("templates"))
+    res = compile_file(data_path("motions", "combined.csv"), opts)
+    for name, content in res.files.items():
+        (tmp_path / name).write_bytes(content)
+    model, c = homed_card(card=str(card))
+    upload(c, res.files["combined.dmc"].decode("ascii"), park=res.manifest["park"])
+    enc = load_platform(default_platform_path()).encoder
+    neutral = np.array(res.manifest["moves"]["neutral_counts"])
+    high = 0.025 * enc.counts_per_m  # 25 mm above neutral: the old product was past 2^31 from 17 mm
+    model.truth_every = 1
+    raised = []
+
+    def interrupt(elapsed: float, expected: float) -> None:
+        if model.outputs & 1:
+            up = np.array([model.axes[a].register() for a in "ABCDEF"]) - neutral
+            if (up * enc.direction).max() > high:
+                raised.append(model.sample)
+                raise KeyboardInterrupt
+
+    out = run_program(c, tmp_path / "combined.manifest.json", confirm=lambda: True, clock=_clock(c),
+                      progress=interrupt, timeout_s=400.0)
+    assert raised, "the motion never raised a leg that high"
+    assert out["status"] == "interrupted", out["run"]
+    assert out["run"]["stop"][1:] == ["the card reports YTGEN PARKED", "no axis moving; every leg on its park; motors off"]
+    assert parked(model, res.manifest["park"]) and not model.contour_axes and not model.errors
+    # The descent keeps the attitude: every leg reaches the top of the landing zone at about the same time.
+    true = np.array([t for _, _, t in model.truth])
+    samples = np.array([s for s, _, _ in model.truth])
+    zone = np.array(res.manifest["park"]["zone_top"], dtype=float)  # homed registers read the true counts
+    near = np.abs(true - zone) < 0.0005 * enc.counts_per_m
+    arrive = [samples[near[:, leg] & (samples > raised[0])][0] for leg in range(6)]
+    assert (max(arrive) - min(arrive)) * model.dt < 0.3, arrive

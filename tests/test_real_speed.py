@@ -1,0 +1,98 @@
+"""The card's paths at the card's real speed: ``ytgen emulate`` at ``--speed 1`` (its default), 19 200
+baud, over TCP as a serial device server would carry it and over a pseudo-terminal, every command
+run as the process a user starts. Nothing here may pass only because the emulator is faster than
+the card: the line, the servo clock and the readback all take their real time."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import run_cli
+
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(sys.platform == "win32", reason="POSIX pseudo-terminals")]
+
+
+class Emulator:
+    """``ytgen emulate`` as a process, at the card's speed; its port is the first line it prints."""
+
+    def __init__(self, *options: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", *options],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.port = (self.proc.stdout.readline() if self.proc.stdout else "").strip()
+        assert self.port, self.proc.communicate(timeout=10)[1]
+
+    def stop(self) -> str:
+        """Stop it as Ctrl-C would; what it told on standard error."""
+        import signal
+
+        self.proc.send_signal(signal.SIGINT)
+        _, err = self.proc.communicate(timeout=60)
+        return err
+
+
+def _ok(*args: str) -> subprocess.CompletedProcess[str]:
+    done = run_cli(*args)
+    assert done.returncode == 0, f"{args}\n{done.stdout}\n{done.stderr}"
+    assert "Traceback" not in done.stderr, done.stderr
+    return done
+
+
+def test_identification_of_two_legs_in_a_row_at_real_speed(tmp_path: Path) -> None:
+    """docs/tune.md step by step: home, then leg 1 and leg 2 uploaded and run one after the other on
+    the same card, each excitation's arrays read back at 19 200 baud, then ytgen identify."""
+    build, runs = tmp_path / "build", tmp_path / "runs"
+    _ok("compile", "--homing", "-o", str(build))
+    _ok("compile", "--identify", "--legs", "1,2", "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0")
+    try:
+        assert emu.port.startswith("socket://127.0.0.1:")
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(runs / "home"), "--yes")
+        for leg in (1, 2):
+            _ok("upload", str(build / f"identify-leg{leg}.dmc"), "--port", emu.port)
+            done = _ok("run", str(build / f"identify-leg{leg}.manifest.json"), "--port", emu.port,
+                       "-o", str(runs / f"leg{leg}"), "--yes")
+            assert "reading the logged arrays back" in done.stderr
+    finally:
+        told = emu.stop()
+    assert "CMDERR" not in told
+    samples = json.loads((build / "identify-leg1.manifest.json").read_text())["logging"]["samples"]
+    for leg in (1, 2):
+        record = json.loads((runs / f"leg{leg}" / "run.json").read_text())
+        assert record["status"] == "done" and record["readback"] == "done", record
+        # Three arrays of `samples` values at 19 200 baud: over a minute on the line, measured.
+        assert record["readback_s"] > 3 * samples * 8 * 10 / 19200, record
+        rows = (runs / f"leg{leg}" / "arrays.csv").read_text().splitlines()
+        assert len(rows) == samples + 1 and "torque_" in rows[0] and "(DAC)" in rows[0]
+    out = tmp_path / "servo.toml"
+    done = _ok("identify", str(runs / "leg1"), str(runs / "leg2"), "-o", str(out))
+    assert out.exists() and "gain scale" in done.stdout
+
+
+def test_combined_sequence_over_a_pty_at_real_speed(tmp_path: Path) -> None:
+    """The bundled example, uploaded and run over a pseudo-terminal at the card's speed: the upload
+    against its line minimum, the whole contour, the landing."""
+    build = tmp_path / "build"
+    _ok("compile", "-o", str(build))
+    _ok("compile", "--homing", "-o", str(build))
+    emu = Emulator("--pty")
+    try:
+        assert emu.port.startswith("/dev/")
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
+        _ok("upload", str(build / "combined.dmc"), "--port", emu.port)
+        _ok("run", str(build / "combined.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "run"), "--yes")
+    finally:
+        told = emu.stop()
+    assert "motors off: ABCDEF" in told
+    record = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert record["status"] == "done" and not record["errors"], record
+    manifest = json.loads((build / "combined.manifest.json").read_text())
+    contour_s = manifest["contour"]["end_sample"] * manifest["card_profile"]["sample_period_s"]
+    assert record["duration_s"] > contour_s  # the card's own time, not a faster one
+    lines = (tmp_path / "run" / "card.log").read_text().splitlines()
+    assert sum("\tL " in ln for ln in lines) > 100 and lines[-1].endswith("YTGEN DONE")
