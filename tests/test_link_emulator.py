@@ -573,3 +573,68 @@ def test_the_fault_stop_lands_from_the_raised_platform(tmp_path, st_ends_contour
     near = np.abs(true - zone) < 0.0005 * enc.counts_per_m
     arrive = [samples[near[:, leg] & (samples > raised[0])][0] for leg in range(6)]
     assert (max(arrive) - min(arrive)) * model.dt < 0.3, arrive
+
+
+def test_a_run_that_could_see_the_clock_roll_over_is_refused(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """TIME rolls over at 2^31 (about 24 days of power); the log's time and the feed check assume it
+    does not during a run: the host refuses before anything moves."""
+    from yterm_gen.link.run import RunError, run_program
+
+    res = _compiled(tmp_path)
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    model.sample = 2**31 - 20 * 1024  # 20 s before the rollover
+    with pytest.raises(RunError, match=r"rolls over in 0\.00 days.*power-cycle the card"):
+        run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c))
+    assert not model.threads and all(not ax.servo_on for ax in model.axes.values())
+
+
+def test_a_hold_at_the_landing_ends_the_run_at_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A leg that does not come to rest on its stop at the final landing (something 3 mm high sits
+    under it now) makes the card hold, servos on, with no fault message: the host ends the run there,
+    says what the card reports and what to do, and does not feed the watchdog until its deadline."""
+    from yterm_gen.link.run import NEXT_STEP, run_program
+
+    res = _compiled(tmp_path)
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    stop = model.axes["A"].stop_low
+
+    def raise_stop_a(elapsed: float, expected: float) -> None:
+        if model.outputs & 1:  # the platform is up: the obstacle goes in under leg A
+            model.axes["A"].stop_low = stop + 3000.0
+
+    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c),
+                      progress=raise_stop_a, timeout_s=600.0)
+    assert out["status"] == "stopped: YTGEN HOLDING", out["run"]
+    assert out["run"]["stop"][0] == "the card reports YTGEN HOLDING" and out["run"]["stop"][2] == NEXT_STEP["YTGEN HOLDING"]
+    assert out["run"]["duration_s"] < out["run"]["expected_s"] + 5.0  # not the 10-minute deadline
+    assert 2 not in model.threads  # the hold halted the watchdog
+
+
+def test_a_card_reset_behind_the_link_is_recognised(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The card powers up again mid-run (RS-232 carries on as if nothing happened): its clock goes
+    back, the host says so within about a second and sends it nothing more, no stop included."""
+    from yterm_gen.link.run import run_program
+
+    res = _compiled(tmp_path)
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    fresh = build_model({"state": "power-up"})
+    swapped: list[float] = []  # the host's time of the reset: its clock goes on from there
+
+    def reset(elapsed: float, expected: float) -> None:
+        if not swapped and c._io.model.outputs & 1:
+            swapped.append(model.sample * model.dt)
+            c._io.model = fresh
+
+    def clock() -> float:
+        return c._io.model.sample * c._io.model.dt + (swapped[0] if swapped else 0.0)
+
+    out = run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=clock,
+                      progress=reset, timeout_s=60.0)
+    assert swapped and out["status"] == "card reset", out["run"]
+    assert "clock went back" in out["run"]["stop"][0] and "home it" in out["run"]["stop"][1]
+    # Nothing but heartbeats (and the clock readings) reached the reset card: no stop, no motion.
+    assert set(fresh.variables) <= {"YHB"} and not fresh.threads
+    assert all(not ax.servo_on and not ax.profiling for ax in fresh.axes.values())

@@ -96,3 +96,51 @@ def test_combined_sequence_over_a_pty_at_real_speed(tmp_path: Path) -> None:
     assert record["duration_s"] > contour_s  # the card's own time, not a faster one
     lines = (tmp_path / "run" / "card.log").read_text().splitlines()
     assert sum("\tL " in ln for ln in lines) > 100 and lines[-1].endswith("YTGEN DONE")
+
+
+def test_the_link_recovers_from_a_long_reply_it_gave_up_on(tmp_path: Path) -> None:
+    """An array upload given up on (a short timeout, then the host process gone) keeps the card
+    talking for seconds at 19 200 baud; the next host drains it and reads its own replies."""
+    from yterm_gen.link.client import CardClient, CardLinkError, open_port
+    from yterm_gen.link.upload import upload
+
+    emu = Emulator("--tcp", "127.0.0.1:0", "--no-servo")
+    try:
+        first = CardClient(open_port(emu.port, 19200), timeout=0.5)
+        first.send("DM QQ[1500]")
+        with pytest.raises(CardLinkError, match="no reply"):
+            first.send("QU QQ[],0,1499,1")  # about 6 s of values on the line
+        first.close()
+        second = CardClient(open_port(emu.port, 19200))
+        program = "#A\rYQ=7\rEN\r"
+        assert upload(second, program) == 3
+        assert second.query_number("MG 2+3") == 5
+        values = second.upload_array("QQ", 1500)  # the whole array, its deadline from its size
+        assert len(values) == 1500 and not any(values)
+        second.close()
+    finally:
+        emu.stop()
+
+
+def test_one_host_per_card(tmp_path: Path) -> None:
+    """A second host is refused at once, over TCP (the emulator, as a device server, closes its
+    connection) and over a serial device (opened exclusively), while the first keeps its link."""
+    from yterm_gen.link.client import CardClient, CardLinkError, open_port
+
+    for option in ("--tcp", "--pty"):
+        emu = Emulator(option, *(["127.0.0.1:0"] if option == "--tcp" else []), "--no-servo")
+        try:
+            first = CardClient(open_port(emu.port, 19200))
+            assert first.query_number("MG 1") == 1
+            with pytest.raises(CardLinkError, match=r"another program connected|exclusively lock"):
+                second = CardClient(open_port(emu.port, 19200), timeout=1.0)
+                try:
+                    second.query_number("MG 2")
+                finally:
+                    second.close()
+            assert first.query_number("MG 3") == 3
+            first.close()
+        finally:
+            told = emu.stop()
+        if option == "--tcp":
+            assert "refused a second host" in told

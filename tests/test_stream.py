@@ -308,3 +308,19 @@ def test_a_card_that_never_takes_a_record_ends_the_feed() -> None:
     with pytest.raises(FeedError, match="has not taken record 0"):
         feeder.run([Record("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256", 0.25)])
     assert 2.0 < now[0] < 2.1 and feeder.result.records == 0
+
+
+def test_a_feed_cut_short_by_a_signal_keeps_what_it_fed(streamed: Any) -> None:
+    """SIGTERM (or Ctrl-C) mid-feed takes the one stop, and the run keeps feed.csv up to there."""
+    from yterm_gen.link.run import Interrupted
+
+    model, client = _homed("signalled")
+
+    def stall(k: int) -> None:
+        if k == 30:
+            raise Interrupted("SIGTERM")
+
+    out = _run(client, model, streamed, feed_stall=stall)
+    assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGTERM", out["run"]
+    assert out["run"]["feed"]["records"] == 30 and out["feed.csv"].count("\n") == 31
+    assert "PARKED" in " ".join(out["run"]["stop"]) and _parked(model)

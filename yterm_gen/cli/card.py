@@ -90,12 +90,24 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
         except (ValueError, OSError) as exc:
             raise YtgenError(f"--tcp {tcp}: cannot listen ({exc})") from None
         click.echo(f"socket://{transport.address[0]}:{transport.address[1]}")
+        import ipaddress
+
+        try:
+            loopback = ipaddress.ip_address(transport.address[0]).is_loopback
+        except ValueError:
+            loopback = False
+        if not loopback:
+            click.echo(f"warning: listening on {transport.address[0]}, not only this machine's loopback: any host "
+                       "that reaches this address can drive the emulated card", err=True)
     import signal
 
     def stop(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt
 
+    # SIGINT too: a shell script starts a background job with SIGINT ignored, and the README's
+    # `kill -INT %1` must still stop it.
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     with contextlib.suppress(KeyboardInterrupt):
         transport.serve()
     if daq_out is not None:

@@ -146,7 +146,8 @@ class PtyTransport(_Pump):
 
 
 class TcpTransport(_Pump):
-    """The model behind a TCP socket (one client at a time), for ``socket://host:port`` clients.
+    """The model behind a TCP socket (one client at a time; another is closed at once, as a serial
+    device server refuses it), for ``socket://host:port`` clients.
 
     Parameters
     ----------
@@ -187,6 +188,12 @@ class TcpTransport(_Pump):
                     conn, peer = self.server.accept()
                     conn.setblocking(False)
                     self.model.event(f"host connected from {peer[0]}:{peer[1]}")
+                elif self.server in ready:
+                    # One host at a time, as a serial device server serves its port: the next one is
+                    # turned away at once (closed), never queued behind the first.
+                    extra, peer = self.server.accept()
+                    extra.close()
+                    self.model.event(f"refused a second host from {peer[0]}:{peer[1]} (one host at a time)")
                 if conn is not None and conn in ready:
                     try:
                         data = conn.recv(4096)

@@ -19,6 +19,7 @@ the card is quiet, for as long as the reply it gave up on could still take.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections.abc import Callable
@@ -65,8 +66,10 @@ def open_port(port: str, baudrate: int, *, rtscts: bool = True, timeout: float =
     import yterm_gen.emulator  # noqa: F401  registers the ytsim:// URL scheme
 
     try:
+        # exclusive: one host per card; a second process opening the same device is refused (a
+        # serial device server, for socket://, turns the second connection away itself).
         return serial.serial_for_url(port, baudrate=baudrate, bytesize=8, parity="N", stopbits=1,
-                                     rtscts=rtscts, timeout=timeout, write_timeout=5.0)
+                                     rtscts=rtscts, timeout=timeout, write_timeout=5.0, exclusive=True)
     except (serial.SerialException, ValueError) as exc:
         raise CardLinkError(f"cannot open {port}: {exc}") from None
 
@@ -87,7 +90,7 @@ class CardClient:
     """
 
     def __init__(self, port: str | serial.SerialBase, *, baudrate: int = 19200, timeout: float = 2.0,
-                 rtscts: bool = True, bits_per_char: int = 10) -> None:
+                 rtscts: bool = True, bits_per_char: int = 10, longest_reply_chars: int = 8000 * 17) -> None:
         self._io = port if isinstance(port, serial.SerialBase) else open_port(port, baudrate, rtscts=rtscts)
         self.timeout = timeout
         baud = float(getattr(self._io, "baudrate", 0) or baudrate)
@@ -95,6 +98,9 @@ class CardClient:
         self.char_time = bits_per_char / baud
         self._wire_free = 0.0   # when the last byte written is on the card (monotonic clock)
         self._owed_s = 0.0      # line time of a reply given up on (drained by the resynchronisation)
+        #: The longest reply the card can owe a host that knows nothing of what was asked before it
+        #: (another process's upload of the largest array): a drain lasts that long at most.
+        self.longest_reply_s = longest_reply_chars * self.char_time
         self.unsolicited = bytearray()
         self.on_unsolicited: Callable[[bytes], None] | None = None
         self._pending = bytearray()
@@ -103,7 +109,13 @@ class CardClient:
 
     def close(self) -> None:
         """Close the port."""
+        # pyserial's socket:// close() shuts the socket down first and skips closing it when that
+        # fails (a connection the other end reset): close the socket itself too.
+        sock = getattr(self._io, "_socket", None)
         self._io.close()
+        if sock is not None:
+            with contextlib.suppress(OSError):
+                sock.close()
 
     def __enter__(self) -> Self:
         return self
@@ -152,7 +164,7 @@ class CardClient:
             n = self._io.in_waiting
             chunk = self._io.read(max(1, n)) if (n or blocking) else b""
         except serial.SerialException as exc:
-            raise CardLinkError(f"read failed: {exc}") from None
+            raise _read_failed(exc) from None
         if chunk:
             log.debug("RX %r", chunk)
             self._pending.extend(chunk)
@@ -186,19 +198,24 @@ class CardClient:
 
         Quiet is counted in empty reads of the port's own timeout, not in wall time, so that it
         means the same on a real line and on the emulator's virtual clock. A card that keeps
-        talking is read for as long as the reply given up on could take on the line (and what is
-        still on its way to the card), plus ten seconds; ``max_reads`` bounds the reads instead.
+        talking is read for as long as it does: for the reply this client gave up on, its line time
+        (and what is still on its way to the card) plus ten seconds; when this client gave up on
+        none (a new process, after one that was stopped mid-reply), the longest reply the card can
+        owe (:attr:`longest_reply_s`). ``max_reads`` bounds the reads instead.
         """
         got = bytearray(self._route(self._pending))
         self._pending.clear()
         empty = 0
         if max_reads is None:
             read_s = float(getattr(self._io, "timeout", None) or 0.05)
-            max_reads = max(200, int((self._owed_s + self.on_wire_s() + 10.0) / read_s))
+            owed = self._owed_s if self._owed_s else self.longest_reply_s
+            max_reads = max(200, int((owed + self.on_wire_s() + 10.0) / read_s))
         self._owed_s = 0.0
         for _ in range(max_reads):
             try:
-                chunk = self._io.read(max(1, self._io.in_waiting))
+                # Reads of up to 256 bytes: each one lasts the port's timeout on a slow line (a
+                # socket's in_waiting says only whether anything is there), so reads count time.
+                chunk = self._io.read(max(256, self._io.in_waiting))
             except serial.SerialException as exc:
                 raise CardLinkError(f"read failed: {exc}") from None
             if chunk:
@@ -411,6 +428,14 @@ class CardClient:
         """Drop anything waiting on the line."""
         self._pending.clear()
         self._io.reset_input_buffer()
+
+
+def _read_failed(exc: Exception) -> CardLinkError:
+    """The error for a failed read; a closed socket says what usually closes it."""
+    if "disconnected" in str(exc) or "reset by peer" in str(exc):
+        return CardLinkError(f"read failed: {exc}: the other end closed the line (a serial device server, and "
+                             "ytgen emulate, turn away a second host: is another program connected to the card?)")
+    return CardLinkError(f"read failed: {exc}")
 
 
 #: Characters that end a text reply (``QU``'s Ctrl-Z; Ctrl-Q and Ctrl-D of array transfers).

@@ -97,6 +97,24 @@ class RunError(YtgenError):
     """The run did not complete (fault, timeout, interruption); the card was stopped."""
 
 
+class CardReset(RunError):
+    """The card's clock went back during the run: it powered up again (a reset behind the link)."""
+
+
+#: Heartbeats between two readings of the card's clock (about one a second).
+CLOCK_CHECK_BEATS = 5
+
+
+def _card_clock(client: CardClient, last: float) -> float:
+    """The card's ``TIME``; raises :class:`CardReset` when it went back (a reset card starts again
+    from 0, its program and variables gone)."""
+    now = client.query_number("MG TIME")
+    if now < last:
+        raise CardReset(f"the card's clock went back from {last:.0f} to {now:.0f} ticks during the run: the card "
+                        "was reset or powered up again behind the link")
+    return now
+
+
 class FeedLate(RunError):
     """A streamed contour's feed fell behind the card (``result``: what the feed measured)."""
 
@@ -341,10 +359,12 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                               "program_sha256": manifest["program"]["sha256"], "expected_s": expected,
                               "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "errors": []}
     heartbeat = f"YHB={manifest['park']['heartbeat']}"
+    beats, card_time = 0, -1.0
     end_message = manifest["end_message"]
     t_start = clock()
     status = "running"
     feed = None
+    feeders: list[Any] = []
     try:
         try:
             # Thread 0 may still wait in #PARKED from an earlier run of this program: halted, so
@@ -388,15 +408,25 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     record["stop"] = host_stop(client, manifest, capture, record, clock)
                     break
                 if records is not None and feed is None and "YTGEN FEED" in joined:
-                    feed = _feed(client, records, heartbeat, capture, clock, feed_stall, record,
+                    feed = _feed(client, records, heartbeat, capture, clock, feed_stall, feeders,
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
                     beat = clock()
                     continue
                 if clock() - beat >= HEARTBEAT_S:
                     client.send(heartbeat)
                     beat = clock()
+                    beats += 1
+                    if beats % CLOCK_CHECK_BEATS == 0:
+                        card_time = _card_clock(client, card_time)
                 if progress is not None:
                     progress(clock() - t_start, expected)
+        except CardReset as exc:
+            # A card that powered up again behind the link holds no program: nothing more is sent
+            # to it (its registers mean nothing until it is homed), and the run says so.
+            record["errors"].append(str(exc))
+            status = "card reset"
+            record["stop"] = [str(exc), "nothing more was sent to the card; the legs rest wherever its power-up "
+                              "left them (motors off, back-driven onto their stops): home it before anything else"]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
@@ -412,6 +442,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["stop"] = host_stop(client, manifest, capture, record, clock)
     finally:
         client.on_unsolicited = None
+    if feed is None and feeders:
+        feed = feeders[0].result  # what was fed before a signal or a link error cut the feed short
     record["duration_s"] = clock() - t_start
     if feed is not None:
         record["feed"] = feed.summary()
@@ -450,10 +482,11 @@ def read_back(client: CardClient, result: dict[str, Any], clock: Callable[[], fl
 
 
 def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture, clock: Callable[[], float],
-          stall: Callable[[int], None] | None, record: dict[str, Any],
+          stall: Callable[[int], None] | None, feeders: list[Any],
           progress: Callable[[float], None] | None) -> Any:
     """Feed a streamed contour; a late record raises :class:`FeedLate` (the caller takes the one
-    stop)."""
+    stop). The feeder goes into ``feeders`` first, so that what it fed is kept however the feed
+    ends (a signal, a link error)."""
     from yterm_gen.link.feed import Feeder, FeedError
 
     seen = len(capture.lines)
@@ -463,6 +496,7 @@ def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture,
 
     baud = getattr(getattr(client, "_io", None), "baudrate", None) or 19200
     feeder = Feeder(client, heartbeat, clock, faulted, progress=progress, stall=stall, char_time_s=10.0 / baud)
+    feeders.append(feeder)
     try:
         return feeder.run(records)
     except FeedError as exc:
