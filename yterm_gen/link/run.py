@@ -425,8 +425,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             # to it (its registers mean nothing until it is homed), and the run says so.
             record["errors"].append(str(exc))
             status = "card reset"
-            record["stop"] = [str(exc), "nothing more was sent to the card; the legs rest wherever its power-up "
-                              "left them (motors off, back-driven onto their stops): home it before anything else"]
+            record["stop"] = [str(exc), ("nothing more was sent to the card; the legs rest wherever its power-up "
+                                         "left them (motors off, back-driven onto their stops): home it before "
+                                         "anything else")]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
