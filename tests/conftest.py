@@ -29,6 +29,38 @@ def lvm_dir() -> Path:
     return path
 
 
+@pytest.fixture
+def small_disk():  # type: ignore[no-untyped-def]
+    """A folder on a 1 MiB file system (tmpfs) for full-disk tests, or a skip where this machine
+    cannot mount one. Outside pytest's own temporary tree, which it cleans by walking (a mount
+    point there breaks that)."""
+    import contextlib
+    import subprocess
+    import tempfile
+
+    mount = Path(tempfile.mkdtemp(prefix="ytgen-disk-"))
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True,
+                          check=False)
+    if done.returncode:
+        mount.rmdir()
+        pytest.skip("cannot mount a small tmpfs here (not root, or no mount namespace)")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+        with contextlib.suppress(OSError):
+            mount.rmdir()
+
+
+def fill_disk(folder: Path) -> None:
+    """Fill the file system of ``folder`` to its last block."""
+    import contextlib
+
+    with contextlib.suppress(OSError), (folder / "filler").open("wb", buffering=0) as fh:
+        while True:
+            fh.write(b"\0" * 4096)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     # Registered here as well as in pyproject.toml: the installed-wheel run in .ci/run uses
     # neither the checkout's configuration nor its markers.

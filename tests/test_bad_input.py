@@ -233,3 +233,25 @@ def test_a_sweep_of_bad_inputs_each_gets_one_line(tmp_path: Path) -> None:
     assert len(runs) >= 90
     for p in ("o", "s", "ik.csv", "fk.csv", "t", "c.toml", "m.csv", "r"):
         assert not (tmp_path / p).exists(), p
+
+
+@pytest.mark.parametrize("command", [
+    ("compile", "-o", "{disk}/build"),
+    ("compile", "--homing", "-o", "{disk}/build"),
+    ("kinematics", "ik", "{data}/motions/example_poses.csv", "-o", "{disk}/legs.csv"),
+    ("simulate", "{data}/motions/tm1.csv", "-a", "cwa", "-o", "{disk}/sim"),
+    ("motion", "generate", "lane-change", "-o", "{disk}/lane.csv"),
+])
+def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(small_disk, command) -> None:  # type: ignore[no-untyped-def]
+    from conftest import fill_disk
+    from helpers import run_cli
+
+    from yterm_gen.resources import resource_dir
+
+    fill_disk(small_disk)
+    args = [a.format(disk=small_disk, data=resource_dir("data")) for a in command]
+    done = run_cli(*args)
+    assert done.returncode != 0 and "Traceback" not in done.stderr, done.stderr
+    lines = [ln for ln in done.stderr.splitlines() if ln.startswith("Error")]
+    assert len(lines) == 1 and "No space left on device" in lines[0], done.stderr
+    assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]  # no output, no temporary file

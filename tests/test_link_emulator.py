@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 from pathlib import Path
@@ -638,3 +639,34 @@ def test_a_card_reset_behind_the_link_is_recognised(tmp_path) -> None:  # type: 
     # Nothing but heartbeats (and the clock readings) reached the reset card: no stop, no motion.
     assert set(fresh.variables) <= {"YHB"} and not fresh.threads
     assert all(not ax.servo_on and not ax.profiling for ax in fresh.axes.values())
+
+
+def test_a_full_disk_mid_run_takes_the_stop_and_keeps_what_was_written(tmp_path, small_disk) -> None:  # type: ignore[no-untyped-def]
+    """The run folder's disk fills during the run: the run stops through the card's controlled stop,
+    says so in one line, and the folder keeps what was written before (manifest, log, record)."""
+    from yterm_gen.link.run import run_program
+
+    res = _compiled(tmp_path)
+    model, c = homed_card()
+    upload(c, res.files["surge-step.dmc"].decode("ascii"), park=res.manifest["park"])
+    filler = small_disk / "filler"
+    run = small_disk / "run"
+
+    def fill(elapsed: float, expected: float) -> None:
+        log = run / "card.log"
+        if log.exists() and log.read_text().count("\tL ") >= 10 and not filler.exists():
+            with contextlib.suppress(OSError), filler.open("wb", buffering=0) as fh:  # the disk full to the last block
+                while True:
+                    fh.write(b"\0" * 4096)
+
+    from yterm_gen.link.journal import JournalError
+
+    with pytest.raises(JournalError) as caught:
+        run_program(c, tmp_path / "surge-step.manifest.json", confirm=lambda: True, clock=_clock(c),
+                    progress=fill, timeout_s=60.0, folder=run)
+    said = str(caught.value)
+    assert "cannot write (No space left on device)" in said and "\n" not in said
+    assert "the run ended run folder not writable" in said and "the card reports YTGEN PARKED" in said
+    assert parked(model, res.manifest["park"])
+    assert json.loads((run / "run.json").read_text())["status"] == "running"  # the last record that fitted
+    assert (run / "manifest.json").exists() and (run / "card.log").read_text().count("\tL ") > 0

@@ -144,3 +144,40 @@ def test_one_host_per_card(tmp_path: Path) -> None:
             told = emu.stop()
         if option == "--tcp":
             assert "refused a second host" in told
+
+
+def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
+    """kill -9 of ytgen run mid-contour: the card parks by its watchdog, and the run folder holds
+    the manifest, every line the card sent up to the kill, and a record that says it was running."""
+    import time
+
+    build = tmp_path / "build"
+    _ok("compile", "--homing", "-o", str(build))
+    _ok("compile", str(Path(__file__).resolve().parents[1] / "data" / "motions" / "tm1.csv"), "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0")
+    run = tmp_path / "run"
+    try:
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
+        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
+        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
+                                 "--port", emu.port, "-o", str(run), "--yes"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        log = run / "card.log"
+        end = time.monotonic() + 60
+        while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < 40):
+            time.sleep(0.1)
+        host.kill()
+        host.wait(10)
+        kept = log.read_text()
+        park = json.loads((build / "tm1.manifest.json").read_text())["park"]
+        time.sleep(park["watchdog_s"] + park["stop_s"] + 1.0)  # the watchdog, then the descent and the landing
+    finally:
+        told = emu.stop()
+    assert kept.count("\tL ") >= 40
+    assert json.loads((run / "run.json").read_text())["status"] == "running"
+    assert (run / "manifest.json").read_bytes() == (build / "tm1.manifest.json").read_bytes()
+    assert "motors off: ABCDEF" in told.rsplit("XQ #RUN", 1)[1]  # the card landed by itself
+    done = run_cli("analyze", str(run), "-o", str(tmp_path / "report"))
+    assert done.returncode == 0, done.stderr
+    assert "running" in done.stderr or "running" in done.stdout

@@ -27,6 +27,11 @@ class ConfigError(InputError):
     """A TOML data file (platform, card profile, parameters) that fails validation."""
 
 
+class OutputError(YtgenError, OSError):
+    """An output that could not be written (a full disk, a read-only or vanished folder); nothing
+    half-written is left in its place."""
+
+
 class LimitError(YtgenError, ValueError):
     """Motion refused because it would exceed a platform or card limit."""
 

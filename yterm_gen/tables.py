@@ -304,11 +304,18 @@ class CsvFile:
         """Write the file and its sidecar, each atomically (sidecar first, so a reader of the file
         never meets a stale one)."""
         side = metadata_path(path)
+        had_side = side.exists()
         if self.notes:
             atomic_write(side, _metadata_json(path.name, self.text, self.notes))
-        elif side.exists():
+        elif had_side:
             side.unlink()
-        atomic_write(path, self.text)
+        try:
+            atomic_write(path, self.text)
+        except BaseException:
+            if self.notes and not had_side:  # no sidecar without its file
+                with contextlib.suppress(OSError):
+                    side.unlink()
+            raise
 
 
 def _metadata_json(name: str, text: str, notes: Sequence[str]) -> str:
@@ -473,16 +480,23 @@ def atomic_write(path: Path, content: str | bytes) -> None:
     content : str or bytes
         Text (written as UTF-8, newlines untouched) or bytes.
     """
+    from yterm_gen.errors import OutputError
+
     data = content.encode("utf-8") if isinstance(content, str) else content
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         Path(tmp).replace(path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             Path(tmp).unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise OutputError(f"{path}: cannot write ({exc.strerror or exc}); nothing was written there") from None
         raise
 
 
@@ -526,9 +540,14 @@ def staged_outputs(out_dir: Path) -> Iterator[Path]:
     stage : Path
         Temporary folder on the same file system to write the outputs into.
     """
+    from yterm_gen.errors import OutputError
+
     check_output_folder(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot write ({exc.strerror or exc})") from None
     try:
         yield stage
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -537,5 +556,10 @@ def staged_outputs(out_dir: Path) -> Iterator[Path]:
                 dest = out_dir / item.relative_to(stage)
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 item.replace(dest)
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"{out_dir}: cannot write its outputs ({exc.strerror or exc}); none of them was "
+                          "written") from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)

@@ -39,6 +39,14 @@ class YtgenGroup(click.Group):
             return super().invoke(ctx)
         except YtgenError as exc:
             raise _ErrorToLine(str(exc), exc.exit_code) from None
+        except OSError as exc:
+            import errno
+
+            # A disk that fills or a folder that cannot be written, wherever it happens: one line.
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+                where = f"{exc.filename}: " if exc.filename else ""
+                raise _ErrorToLine(f"{where}cannot write ({exc.strerror})", 1) from None
+            raise
         except Exception as exc:
             import sys
 

@@ -198,16 +198,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
     take the one fault stop (ST, then the program's controlled stop and descent to the park);
     what the card reports afterwards is recorded. Exit code 1 if the run did not complete.
     """
-    from yterm_gen.link.run import (
-        expected_duration,
-        load_manifest,
-        read_back,
-        run_json,
-        run_program,
-        stop_signals,
-        write_run_files,
-    )
-    from yterm_gen.tables import atomic_write, check_output_folder, staged_outputs
+    from yterm_gen.link.run import expected_duration, load_manifest, read_back, run_program, stop_signals
+    from yterm_gen.tables import check_output_folder
 
     doc, _, _ = load_manifest(manifest)
     check_output_folder(output)
@@ -216,8 +208,6 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
     def confirm() -> bool:
         return yes or click.confirm(f"Start {doc['name']} ({expected_duration(doc):.1f} s of motion) now?",
                                     default=False)
-
-    from yterm_gen.manifest import side_files
 
     with client:
         with click.progressbar(length=1000, label="run") as bar:
@@ -230,9 +220,10 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                     state[0] = target
 
             with stop_signals():
-                result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s)
-        with staged_outputs(output) as stage:
-            write_run_files(stage, result, manifest.read_text(), side_files(doc, manifest.parent, manifest))
+                # The run folder is written as the run goes: a host killed mid-run leaves it.
+                result = run_program(client, manifest, confirm=confirm, progress=progress, timeout_s=deadline_s,
+                                     folder=output)
+        journal = result["journal"]
         if result["run"].get("readback") == "pending":
             # The run folder is on disk before the arrays are read back (about a minute at 19 200 baud).
             click.echo(f"reading the logged arrays back into {output / 'arrays.csv'}", err=True)
@@ -240,8 +231,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                 read_back(client, result)
             finally:
                 if result["arrays.csv"] is not None:
-                    atomic_write(output / "arrays.csv", result["arrays.csv"].encode("ascii"))
-                atomic_write(output / "run.json", run_json(result["run"]))
+                    journal.write("arrays.csv", result["arrays.csv"].encode("ascii"))
+                journal.write_record(result["run"])
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
     if result["status"] != "done":
         stop = "; ".join(result["run"].get("stop", [])) or "no stop was needed"

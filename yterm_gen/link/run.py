@@ -30,6 +30,7 @@ from typing import Any
 from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
 from yterm_gen.link.client import CardClient
+from yterm_gen.link.journal import JournalError
 from yterm_gen.link.upload import away_from_park, program_lines, verify
 
 #: What the card prints when it detects a fault; its own stop follows.
@@ -130,13 +131,23 @@ class LogCapture:
     lines: list[tuple[float, str]] = field(default_factory=list)
     _buf: bytearray = field(default_factory=bytearray)
     t0: float = field(default_factory=time.monotonic)
+    #: Where each line also goes as it arrives (the run folder's journal), if anywhere.
+    sink: Callable[[float, str], None] | None = None
+    #: The sink's failure (a full disk): the run stops on it; lines are still kept here.
+    sink_error: YtgenError | None = None
 
     def feed(self, data: bytes) -> None:
         """Bytes from the card (MSB already stripped)."""
         for b in data:
             if b == 10:
-                self.lines.append((time.monotonic() - self.t0, self._buf.decode("ascii", "replace").rstrip("\r")))
+                line = (time.monotonic() - self.t0, self._buf.decode("ascii", "replace").rstrip("\r"))
+                self.lines.append(line)
                 self._buf.clear()
+                if self.sink is not None:
+                    try:
+                        self.sink(*line)
+                    except YtgenError as exc:
+                        self.sink, self.sink_error = None, exc
             else:
                 self._buf.append(b)
 
@@ -302,7 +313,7 @@ def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
 def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[], bool],
                 progress: Callable[[float, float], None] | None = None, timeout_s: float | None = None,
                 clock: Callable[[], float] = time.monotonic,
-                feed_stall: Callable[[int], None] | None = None) -> dict[str, Any]:
+                feed_stall: Callable[[int], None] | None = None, folder: Path | None = None) -> dict[str, Any]:
     """Verify, start, watch and collect one run.
 
     Parameters
@@ -322,6 +333,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         Time source for the deadlines.
     feed_stall : callable, optional
         Fault injection (tests): called with each streamed record's index before it is sent.
+    folder : Path, optional
+        The run folder, written as the run goes (:class:`~yterm_gen.link.journal.RunJournal`):
+        opened once the run is confirmed, before anything moves; ``result["journal"]`` then
+        writes the readback. A write that fails mid-run takes the one stop.
 
     Returns
     -------
@@ -352,12 +367,21 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         raise RunError("cancelled before start; nothing moved")
     capture = LogCapture()
     axes = _axes(manifest)
-    client.on_unsolicited = capture.feed
     expected = expected_duration(manifest)
-    deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
     record: dict[str, Any] = {"schema": "ytgen-run/1", "manifest": manifest_path.name,
                               "program_sha256": manifest["program"]["sha256"], "expected_s": expected,
                               "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "errors": []}
+    journal = None
+    if folder is not None:
+        from yterm_gen.link.journal import RunJournal
+        from yterm_gen.manifest import side_files
+
+        files = {"manifest.json": manifest_path.read_bytes(), **side_files(manifest, manifest_path.parent,
+                                                                          manifest_path)}
+        journal = RunJournal(folder, files, record)
+        capture.sink = journal.line
+    client.on_unsolicited = capture.feed
+    deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
     heartbeat = f"YHB={manifest['park']['heartbeat']}"
     beats, card_time = 0, -1.0
     end_message = manifest["end_message"]
@@ -377,6 +401,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             beat = clock()
             while True:
                 client.poll(0.0)  # one read: at most the port's timeout
+                if capture.sink_error is not None:
+                    raise capture.sink_error
                 joined = "\n".join(line for _, line in capture.lines[-6:])
                 if end_message in joined:
                     status = "done"
@@ -437,6 +463,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
             status = "interrupted"
             record["stop"] = host_stop(client, manifest, capture, record, clock)
+        except JournalError as exc:
+            record["errors"].append(str(exc))
+            status = "run folder not writable"
+            record["stop"] = host_stop(client, manifest, capture, record, clock)
         except YtgenError as exc:
             record["errors"].append(str(exc))
             status = "link error"
@@ -454,8 +484,18 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     pending = status == "done" and log.get("strategy") in ("arrays", "record") and bool(log["arrays"])
     if pending:
         record["readback"] = "pending"
-    return {"card.log": capture.text(), "arrays.csv": None, "manifest": manifest, "run": record,
-            "status": status, "feed.csv": feed.csv() if feed is not None else None}
+    result = {"card.log": capture.text(), "arrays.csv": None, "manifest": manifest, "run": record,
+              "status": status, "feed.csv": feed.csv() if feed is not None else None, "journal": journal}
+    if journal is not None:
+        journal.close()
+        try:
+            if result["feed.csv"] is not None:
+                journal.write("feed.csv", result["feed.csv"].encode("ascii"))
+            journal.write_record(record)
+        except JournalError as exc:
+            stop = "; ".join(record.get("stop", [])) or "no stop was needed"
+            raise JournalError(f"{exc}; the run ended {status}: {stop}") from None
+    return result
 
 
 def read_back(client: CardClient, result: dict[str, Any], clock: Callable[[], float] = time.monotonic) -> None:
