@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 from helpers import run_cli
 
+from yterm_gen.resources import data_path
+
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(sys.platform == "win32", reason="POSIX pseudo-terminals")]
 
 
@@ -153,7 +155,7 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
 
     build = tmp_path / "build"
     _ok("compile", "--homing", "-o", str(build))
-    _ok("compile", str(Path(__file__).resolve().parents[1] / "data" / "motions" / "tm1.csv"), "-o", str(build))
+    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
     emu = Emulator("--tcp", "127.0.0.1:0")
     run = tmp_path / "run"
     try:
