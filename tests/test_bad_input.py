@@ -255,3 +255,28 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(small_disk, com
     lines = [ln for ln in done.stderr.splitlines() if ln.startswith("Error")]
     assert len(lines) == 1 and "No space left on device" in lines[0], done.stderr
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]  # no output, no temporary file
+
+
+@pytest.mark.parametrize("edit", ["heartbeat", "kind", "before_servo", "start_label"])
+def test_an_edited_manifest_is_refused_before_anything_is_sent(tmp_path: Path, edit: str) -> None:
+    """The host sends only what ytgen wrote: a manifest edited to slow the watchdog, to pass a
+    motion off as homing, or to smuggle commands in is refused, and nothing reaches the card."""
+    from helpers import run_cli
+
+    build = tmp_path / "build"
+    assert run_cli("compile", str(data_path("motions", "tm1.csv")), "-o", str(build)).returncode == 0
+    path = build / "tm1.manifest.json"
+    doc = json.loads(path.read_text())
+    if edit == "heartbeat":
+        doc["park"]["heartbeat"] = 2000
+    elif edit == "kind":
+        doc["kind"], doc["expected_s"] = "homing", 5.0
+    elif edit == "before_servo":
+        doc["before_servo"] = ["DP 100000,100000,100000,100000,100000,100000", "YHOMED=713068"]
+    else:
+        doc["start_label"] = "#YLIFT"
+    path.write_text(json.dumps(doc))
+    done = run_cli("run", str(path), "--port", "ytsim://", "-o", str(tmp_path / "run"), "--yes")
+    assert done.returncode != 0 and "Traceback" not in done.stderr
+    assert "the manifest was edited" in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert not (tmp_path / "run").exists()

@@ -156,6 +156,65 @@ class LogCapture:
         return "".join(f"{t:.4f}\t{line}\n" for t, line in self.lines)
 
 
+#: Program kinds by their start label and end message, as ytgen's templates write them.
+_KINDS = {"#HOME": ("homing", "YTGEN HOMED"), "#RUN": ("motion", "YTGEN DONE")}
+
+
+def program_facts(text: str, path: Path) -> dict[str, Any]:
+    """What the host sends to start a program, read from the program itself (verified against the
+    card's listing), never from its editable manifest: its kind, start label, end message and the
+    watchdog's heartbeat (``YHB=n;XQ #YWDOG``).
+
+    Raises
+    ------
+    InputError
+        A program without the start label, end message or watchdog ytgen's programs have.
+    """
+    import re
+
+    from yterm_gen.dmc.parse import parse_program
+
+    labels = set(parse_program(text).labels)
+    starts = [label for label in _KINDS if label in labels]
+    if len(starts) != 1:
+        raise InputError(f"{path}: not a ytgen program (it must have exactly one of the labels #HOME and #RUN)")
+    kind, end = _KINDS[starts[0]]
+    if f'"{end}"' not in text:
+        raise InputError(f"{path}: not a ytgen {kind} program (no {end} message)")
+    beat = re.search(r"(?:^|[\r;])YHB=(\d+);XQ #YWDOG,", text)
+    if beat is None:
+        raise InputError(f"{path}: not a ytgen program (no card watchdog started with YHB=n;XQ #YWDOG)")
+    return {"kind": kind, "start_label": starts[0], "end_message": end, "heartbeat": int(beat.group(1))}
+
+
+def _check_facts(manifest: dict[str, Any], facts: dict[str, Any], path: Path) -> None:
+    """Refuse a manifest whose word on how the program runs differs from the program's own."""
+    stated = {"kind": manifest.get("kind"), "start_label": manifest.get("start_label"),
+              "end_message": manifest.get("end_message"), "heartbeat": manifest.get("park", {}).get("heartbeat")}
+    for key, value in facts.items():
+        if stated[key] != value:
+            raise InputError(f"{path}: says {key} {stated[key]!r} where its program has {value!r}: the manifest was "
+                             "edited; recompile (nothing the host sends comes from an edited manifest)")
+    if manifest.get("before_servo") not in (None, _before_servo(manifest, facts)):
+        raise InputError(f"{path}: lists commands for before the servos go on that ytgen does not write: the manifest "
+                         "was edited; recompile")
+
+
+def _before_servo(manifest: dict[str, Any], facts: dict[str, Any]) -> list[str]:
+    """What the host sends before ``SH``, written by the host: for homing, the software limits an
+    earlier program left are lifted (they assume defined registers); nothing for a motion."""
+    if facts["kind"] != "homing":
+        return []
+    from yterm_gen.compiler.park import NO_LIMIT
+
+    axes = "ABCDEFGH"
+    legs = manifest["platform"]["card_axes"]
+    last = max(axes.index(a) for a in legs)
+    fl = ",".join(str(NO_LIMIT) if a in legs else "" for a in axes[: last + 1])
+    bl = ",".join(str(-NO_LIMIT) if a in legs else "" for a in axes[: last + 1])
+    return [f"FL {fl}", f"BL {bl}"]
+
+
 def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
     """Read a manifest and check that its program file is the one it describes.
 
@@ -188,7 +247,9 @@ def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
         raise InputError(f"{program}: the manifest's program file is missing") from None
     if hashlib.sha256(data).hexdigest() != manifest["program"]["sha256"]:
         raise InputError(f"{program}: does not match its manifest (sha256 differs); recompile")
-    return manifest, program, data.decode("ascii")
+    text = data.decode("ascii")
+    _check_facts(manifest, program_facts(text, program), path)
+    return manifest, program, text
 
 
 def _axes(manifest: dict[str, Any]) -> str:
@@ -343,8 +404,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     result : dict
         ``card.log`` text, arrays CSV text (or None), the manifest and the run record.
     """
-    manifest, _, text = load_manifest(manifest_path)
-    homing = manifest.get("kind") == "homing"
+    manifest, program_path, text = load_manifest(manifest_path)
+    facts = program_facts(text, program_path)  # what is sent comes from the verified program
+    homing = facts["kind"] == "homing"
     lines = program_lines(text)
     verify(client, lines)
     data = manifest.get("contour", {}).get("data", {})
@@ -382,9 +444,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         capture.sink = journal.line
     client.on_unsolicited = capture.feed
     deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
-    heartbeat = f"YHB={manifest['park']['heartbeat']}"
+    heartbeat = f"YHB={facts['heartbeat']}"
     beats, card_time = 0, -1.0
-    end_message = manifest["end_message"]
+    end_message = facts["end_message"]
     t_start = clock()
     status = "running"
     feed = None
@@ -394,10 +456,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             # Thread 0 may still wait in #PARKED from an earlier run of this program: halted, so
             # that XQ starts it (XQ on a running thread is not documented).
             client.send("HX 0")
-            for command in manifest.get("before_servo", []):
+            for command in _before_servo(manifest, facts):
                 client.send(command)
             client.send(f"SH {axes}")
-            client.send(heartbeat + f";XQ {manifest['start_label']}")
+            client.send(heartbeat + f";XQ {facts['start_label']}")
             beat = clock()
             while True:
                 client.poll(0.0)  # one read: at most the port's timeout
