@@ -190,13 +190,16 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
             deadline_s: float | None) -> None:
     """Run the program of MANIFEST (already uploaded) and collect its logs into a run folder.
 
-    Checks that the card holds exactly that program and, for a motion, that the card is homed and
-    the platform on its park. Asks for confirmation (a person may be on the platform). Turns the
-    servos on (SH), starts the program, renews the card's watchdog, and writes RUN/card.log
-    (every streamed line with a host timestamp), RUN/arrays.csv (recorded arrays, if any),
-    RUN/manifest.json (with its side file, the cueing reference) and RUN/run.json. Ctrl-C, SIGTERM, SIGHUP, the deadline or a link error
-    take the one fault stop (ST, then the program's controlled stop and descent to the park);
-    what the card reports afterwards is recorded. Exit code 1 if the run did not complete.
+    Checks that the card holds exactly that program (and that the manifest says what the program
+    does) and, for a motion, that the card is homed and the platform on its park. Asks for
+    confirmation (a person may be on the platform). Opens RUN/ with RUN/manifest.json (and its
+    side file, the cueing reference) and RUN/run.json saying "running", turns the servos on (SH),
+    starts the program, renews the card's watchdog, and writes RUN/card.log as the lines arrive
+    (each with a host timestamp), then RUN/run.json with how the run ended, RUN/feed.csv (a
+    streamed contour) and RUN/arrays.csv (recorded arrays, read back last). Ctrl-C, SIGTERM,
+    SIGHUP, the deadline, a link error or a full disk take the one fault stop (HX 0, ST, then the
+    program's controlled stop and descent to the park); what the card reports afterwards is
+    recorded. Exit code 1 if the run did not complete.
     """
     from yterm_gen.link.run import expected_duration, load_manifest, read_back, run_program, stop_signals
     from yterm_gen.tables import check_output_folder
