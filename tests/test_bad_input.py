@@ -280,3 +280,21 @@ def test_an_edited_manifest_is_refused_before_anything_is_sent(tmp_path: Path, e
     assert done.returncode != 0 and "Traceback" not in done.stderr
     assert "the manifest was edited" in done.stderr and done.stderr.count("\n") == 1, done.stderr
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("line", "said"), [
+    ('coulomb_friction = { value = -0.03, unit = "N*m", status = "identified", note = "" }',
+     "key 'motor.coulomb_friction' must be >= 0"),
+    ('coulomb_friction = { value = nan, unit = "N*m", status = "identified", note = "" }',
+     "key 'motor.coulomb_friction' must be a finite number"),
+    ('viscous_friction = { value = inf, unit = "N*m*s/rad", status = "identified", note = "" }',
+     "key 'motor.viscous_friction' must be a finite number"),
+])
+def test_a_servo_file_with_impossible_values_is_refused_naming_it(tmp_path: Path, line: str, said: str) -> None:
+    from helpers import run_cli
+
+    servo = tmp_path / "servo.toml"
+    servo.write_text(f'schema = "ytgen-servo/1"\nplatform = "colivri"\n[motor]\n{line}\n')
+    done = run_cli("compile", "--servo", str(servo), "-o", str(tmp_path / "b"))
+    assert done.returncode != 0 and "Traceback" not in done.stderr
+    assert f"{servo}: {said}" in done.stderr and not (tmp_path / "b").exists()

@@ -11,6 +11,7 @@ import json
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -143,8 +144,8 @@ def _homed_tcp(build: Path, speed: float = 6.0):  # type: ignore[no-untyped-def]
     thread = serve_in_thread(transport)
     port = f"socket://127.0.0.1:{transport.address[1]}"
     for args in (["upload", str(build / "home.dmc"), "--port", port],
-                 ["run", str(build / "home.manifest.json"), "--port", port, "-o", str(build.parent / "home"),
-                  "--yes"],
+                 ["run", str(build / "home.manifest.json"), "--port", port, "-o",
+                  tempfile.mkdtemp(prefix="home-", dir=build.parent), "--yes"],  # a fresh run folder each time
                  ["upload", str(build / "surge-step.dmc"), "--port", port]):
         r = CliRunner().invoke(main, args)
         assert r.exit_code == 0, r.output

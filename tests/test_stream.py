@@ -243,7 +243,9 @@ def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> Non
         thread.join(2.0)
     assert b"YTGEN FEED LATE" in model.printed or b"YTGEN WATCHDOG" in model.printed
     assert b"YTGEN PARKED" in model.printed and _parked(model)
-    assert not (tmp_path / "r").exists()  # a killed run leaves no half-written folder
+    # The killed host's run folder is its journal: the manifest, the lines up to the kill, "running".
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["status"] == "running"
+    assert "YTGEN FEED" in (tmp_path / "r" / "card.log").read_text()
 
 
 @pytest.mark.slow

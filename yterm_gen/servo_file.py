@@ -95,12 +95,14 @@ def read_servo_file(path: Path) -> ServoFile:
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: '{section}' must be a table")
         check_keys(table, list(keys), section, path)
+        for key, item in table.items():
+            _check_quantity(path, f"{section}.{key}", item, strictly_positive=key in ("gain", "bandwidth"))
         if table:
             platform[section] = dict(table)
     card = raw.get("card", {})
     check_keys(card, ["gain_scale"], "card", path)
     scale = card.get("gain_scale")
-    if scale is not None and (not isinstance(scale, dict) or not isinstance(scale.get("value"), int | float)
+    if scale is not None and (not isinstance(scale, dict) or not _finite(scale.get("value"))
                               or scale["value"] <= 0):
         raise ConfigError(f"{path}: key 'card.gain_scale' must be {{ value = <positive number>, status, source }}")
     load = raw.get("load", {})
@@ -108,7 +110,7 @@ def read_servo_file(path: Path) -> ServoFile:
     mass = load.get("equivalent_mass")
     mass_kg = None
     if mass is not None:
-        if not isinstance(mass, dict) or not isinstance(mass.get("value"), int | float) or mass["value"] < 0 \
+        if not isinstance(mass, dict) or not _finite(mass.get("value")) or mass["value"] < 0 \
                 or mass.get("unit") != "kg":
             raise ConfigError(f"{path}: key 'load.equivalent_mass' must be {{ value = <kg, >= 0>, unit = \"kg\", ... }}")
         mass_kg = float(mass["value"])
@@ -117,6 +119,24 @@ def read_servo_file(path: Path) -> ServoFile:
         raise ConfigError(f"{path}: 'legs' must be an array of tables")
     return ServoFile(path, hashlib.sha256(path.read_bytes()).hexdigest(), raw["platform"], platform, scale, mass_kg,
                      legs)
+
+
+def _finite(value: Any) -> bool:
+    import math
+
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_quantity(path: Path, name: str, item: Any, *, strictly_positive: bool) -> None:
+    """A servo file's quantity: ``{ value, unit, status, note }`` with a finite value, positive (or
+    at least zero, for frictions and the delay); refused naming the servo file and the key."""
+    if not isinstance(item, dict) or "value" not in item:
+        raise ConfigError(f"{path}: key '{name}' must be {{ value = ..., unit = ..., status = ..., note = ... }}")
+    value = item["value"]
+    if not _finite(value):
+        raise ConfigError(f"{path}: key '{name}' must be a finite number, got {value!r}")
+    if value < 0 or (strictly_positive and value == 0):
+        raise ConfigError(f"{path}: key '{name}' must be {'> 0' if strictly_positive else '>= 0'}, got {value!r}")
 
 
 def load_with_servo(platform_path: Path, card_path: Path, servo_path: Path | None) -> tuple[Any, Any]:

@@ -103,6 +103,9 @@ class Serial(serial.SerialBase):
     """An in-process serial port connected to an emulated card."""
 
     model: CardModel
+    #: A write advances the card's clock by its line time before it returns (on the card's virtual
+    #: clock): what was written is on the card when ``write`` returns.
+    write_takes_line_time = True
 
     def open(self) -> None:
         if self._port is None:

@@ -97,10 +97,13 @@ class CardClient:
         #: Line time of one character [s].
         self.char_time = bits_per_char / baud
         self._wire_free = 0.0   # when the last byte written is on the card (monotonic clock)
+        # A port whose write returns once the bytes are on the card (the in-process emulator, on its
+        # own clock) needs no line model, and a wall-clock one would only slow it.
+        self._line_timed = bool(getattr(self._io, "write_takes_line_time", False))
         self._owed_s = 0.0      # line time of a reply given up on (drained by the resynchronisation)
         #: The longest reply the card can owe a host that knows nothing of what was asked before it
         #: (another process's upload of the largest array): a drain lasts that long at most.
-        self.longest_reply_s = longest_reply_chars * self.char_time
+        self.longest_reply_s = self.line_time(longest_reply_chars)
         self.unsolicited = bytearray()
         self.on_unsolicited: Callable[[bytes], None] | None = None
         self._pending = bytearray()
@@ -132,11 +135,12 @@ class CardClient:
             self._io.flush()
         except serial.SerialException as exc:
             raise CardLinkError(f"write failed: {exc}") from None
-        self._wire_free = max(time.monotonic(), self._wire_free) + len(data) * self.char_time
+        if not self._line_timed:
+            self._wire_free = max(time.monotonic(), self._wire_free) + len(data) * self.char_time
 
     def line_time(self, chars: int) -> float:
-        """Seconds the line takes to carry ``chars`` characters."""
-        return chars * self.char_time
+        """Seconds the line takes to carry ``chars`` characters (0 on a port that takes it itself)."""
+        return 0.0 if self._line_timed else chars * self.char_time
 
     def on_wire_s(self) -> float:
         """Seconds until what was written has reached the card (0 when it has)."""
@@ -432,10 +436,11 @@ class CardClient:
 
 def _read_failed(exc: Exception) -> CardLinkError:
     """The error for a failed read; a closed socket says what usually closes it."""
-    if "disconnected" in str(exc) or "reset by peer" in str(exc):
-        return CardLinkError(f"read failed: {exc}: the other end closed the line (a serial device server, and "
-                             "ytgen emulate, turn away a second host: is another program connected to the card?)")
-    return CardLinkError(f"read failed: {exc}")
+    text = str(exc) if str(exc).startswith("read failed") else f"read failed: {exc}"
+    if "disconnected" in text or "reset by peer" in text:
+        return CardLinkError(f"{text}: the other end closed the line (a serial device server, and ytgen emulate, "
+                             "turn away a second host: is another program connected to the card?)")
+    return CardLinkError(text)
 
 
 #: Characters that end a text reply (``QU``'s Ctrl-Z; Ctrl-Q and Ctrl-D of array transfers).

@@ -291,11 +291,16 @@ def host_stop(client: CardClient, manifest: dict[str, Any], capture: LogCapture,
     with _shielded(record):
         # Written before any reply is read: a line that garbles or floods the replies must not
         # keep the stop from reaching the card.
+        watchdog = (f"the card's watchdog stops and parks the platform within {manifest['park']['watchdog_s']:g} s "
+                    "of the last heartbeat if its program runs")
         try:
             answer = client.send_first(f"HX 0;ST {axes};YSTN=0;XQ #YSTOP,0")
         except YtgenError as exc:
-            said.append(f"the stop could not be sent ({exc}); the card's watchdog stops and parks the platform "
-                        f"within {manifest['park']['watchdog_s']:g} s of the last heartbeat if its program runs")
+            said.append(f"the stop could not be sent ({exc}); {watchdog}")
+            return said
+        if answer.startswith("no reply (read failed"):
+            # Written into a line that is gone: whether it reached the card is unknown.
+            said.append(f"the stop could not be sent for sure (the link failed: {answer[10:-1]}); {watchdog}")
             return said
         said.append(f"sent HX 0, ST, XQ #YSTOP,0: {answer}")
         said.append(_await_stop(client, manifest, capture, clock))
