@@ -180,3 +180,23 @@ def test_a_second_segment_is_left_out_and_said(lvm_dir: Path, tmp_path: Path) ->
     assert t.data.shape == (10, 2) and t.data[-1].tolist() == [0.680572, 1.212775]
     assert t.comments[2] == "Channels ***End_of_Header*** noted"
     assert any(f"more segments follow line {first + 11}" in w for w in t.warnings), t.warnings
+
+
+@pytest.mark.parametrize("name", ["short.lvm", "with_comments.lvm"])
+def test_a_daq_file_cut_mid_line_is_said_and_its_last_line_left_out(tmp_path: Path, lvm_dir: Path, name: str) -> None:
+    """A recording that stopped mid-line (a full disk, a copy that broke off) is not read as whole."""
+    whole = read_daq(lvm_dir / name)
+    raw = (lvm_dir / name).read_bytes().rstrip(b"\r\n")
+    cut = tmp_path / name
+    cut.write_bytes(raw[: len(raw) - 3])  # the last line loses its end
+    table = read_daq(cut)
+    assert any("ends mid-line" in w and "truncated" in w for w in table.warnings), table.warnings
+    assert table.time_s.size == whole.time_s.size - 1
+    assert np.array_equal(table.data, whole.data[:-1], equal_nan=True)
+
+
+def test_a_csv_daq_file_cut_mid_line_is_said(tmp_path: Path) -> None:
+    path = tmp_path / "daq.csv"
+    path.write_text("time (s),a (V)\n0.000,1.0\n0.001,2.0\n0.002,3.0\n0.003,4")
+    table = read_daq(path)
+    assert any("ends mid-line (line 5" in w for w in table.warnings) and table.time_s.size == 3

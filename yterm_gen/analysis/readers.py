@@ -255,6 +255,16 @@ def read_lvm(path: Path) -> DaqTable:
         warnings.append(f"{path}: more segments follow line {line_no}; "
                         "only the first is read")
     block_b = block_b[:end]
+    if end == len(raw) - len(text[:data_at].encode(encoding)) and block_b.strip() and not block_b.endswith(b"\n"):
+        # The file ends mid-line: a recording cut short (a full disk, a copy that stopped). The
+        # partial line is left out, and said, rather than read as a sample.
+        cut = block_b.rfind(b"\n") + 1
+        line_no = first_line + block_b.count(b"\n") + 1
+        warnings_cut = [f"{path}: the file ends mid-line (line {line_no} is cut short: truncated?); that line is "
+                        "left out"]
+        block_b = block_b[:cut]
+    else:
+        warnings_cut = []
     bulk = _bulk(block_b, encoding, sep, decimal, chan_cols, x_columns != "No", comment_col)
     if bulk is not None:
         rows_arr, x_arr, comments = bulk
@@ -279,6 +289,7 @@ def read_lvm(path: Path) -> DaqTable:
         comments.append(cells[comment_col].strip() if comment_col is not None and comment_col < len(cells) else "")
     if bad:
         warnings.append(f"{path}: {bad} rows are not numbers and were skipped (first at line {first_bad})")
+    warnings += warnings_cut
     if bulk is None:
         rows_arr, x_arr = np.array(rows).reshape(len(rows), len(chan_cols)), np.array(xs)
     if rows_arr.size == 0:
@@ -343,9 +354,16 @@ def read_daq_csv(path: Path, *, time_column: str | None = "time", decimal: str =
     if sep == decimal:
         raise InputError(f"{path}: the delimiter and the decimal separator are both {sep!r}")
     try:
-        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()[header_lines:]
+        content = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    lines = content.splitlines()[header_lines:]
+    cut_note = []
+    if content.strip() and not content.endswith(("\n", "\r")) and len(lines) > 2:
+        # The file ends mid-line (a recording cut short): that line is left out, and said.
+        cut_note = [f"{path}: the file ends mid-line (line {header_lines + len(lines)} is cut short: truncated?); "
+                    "that line is left out"]
+        lines = lines[:-1]
     lines = [ln for ln in lines if ln.strip()]
     if len(lines) < 2:
         raise InputError(f"{path}: no data after the column names")
@@ -371,6 +389,7 @@ def read_daq_csv(path: Path, *, time_column: str | None = "time", decimal: str =
         rows.append(row)
     warnings = [(f"{path}: {bad} rows are not numbers or have the wrong number of values and were skipped "
                 f"(first at line {first_bad})")] if bad else []
+    warnings += cut_note
     if whole is None and not rows:
         raise InputError(f"{path}: no data rows")
     data = np.array(rows) if whole is None else whole
