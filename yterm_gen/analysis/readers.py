@@ -260,8 +260,7 @@ def read_lvm(path: Path) -> DaqTable:
         # partial line is left out, and said, rather than read as a sample.
         cut = block_b.rfind(b"\n") + 1
         line_no = first_line + block_b.count(b"\n") + 1
-        warnings_cut = [f"{path}: the file ends mid-line (line {line_no} is cut short: truncated?); that line is "
-                        "left out"]
+        warnings_cut = [f"{path}: the file ends mid-line (line {line_no} is cut short: truncated?); that line is left out"]
         block_b = block_b[:cut]
     else:
         warnings_cut = []
@@ -361,8 +360,8 @@ def read_daq_csv(path: Path, *, time_column: str | None = "time", decimal: str =
     cut_note = []
     if content.strip() and not content.endswith(("\n", "\r")) and len(lines) > 2:
         # The file ends mid-line (a recording cut short): that line is left out, and said.
-        cut_note = [f"{path}: the file ends mid-line (line {header_lines + len(lines)} is cut short: truncated?); "
-                    "that line is left out"]
+        cut = header_lines + len(lines)
+        cut_note = [f"{path}: the file ends mid-line (line {cut} is cut short: truncated?); that line is left out"]
         lines = lines[:-1]
     lines = [ln for ln in lines if ln.strip()]
     if len(lines) < 2:
