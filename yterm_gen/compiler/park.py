@@ -37,10 +37,15 @@ def per_axis(platform: Platform, profile: CardProfile, per_leg: list[Any]) -> st
     """Positional arguments of a per-axis command: each leg's value at its card axis, numbers
     formatted for the card (text, such as a variable name, as it is), empty fields for axes
     without a leg, nothing after the last leg's axis."""
-    wanted = dict(zip(platform.card_axes, [v if isinstance(v, str) else fmt_number(v) for v in per_leg], strict=True))
-    axes = profile["servo.axes"]
-    last = max(i for i, a in enumerate(axes) if a in wanted)
-    return ",".join(wanted.get(a, "") for a in axes[: last + 1])
+    return axis_fields(list(platform.card_axes), list(profile["servo.axes"]), per_leg)
+
+
+def axis_fields(leg_axes: list[str], card_axes: list[str], per_leg: list[Any]) -> str:
+    """:func:`per_axis` from the legs' axes and the card's axis order themselves (what a manifest
+    records), for the host."""
+    wanted = dict(zip(leg_axes, [v if isinstance(v, str) else fmt_number(v) for v in per_leg], strict=True))
+    last = max(i for i, a in enumerate(card_axes) if a in wanted)
+    return ",".join(wanted.get(a, "") for a in card_axes[: last + 1])
 
 
 def home_key(platform: Platform) -> int:

@@ -30,6 +30,11 @@ class JournalError(YtgenError):
     """The run folder could not be written (a full disk, a folder taken away)."""
 
 
+def run_json(record: dict[str, Any]) -> bytes:
+    """``run.json``'s content: the run's record, indented, keys sorted."""
+    return (json.dumps(record, indent=2, sort_keys=True) + "\n").encode("utf-8")
+
+
 def _say(path: Path, exc: OSError) -> JournalError:
     return JournalError(f"{path}: cannot write ({exc.strerror or exc}); the run folder keeps what was written before")
 
@@ -76,7 +81,7 @@ class RunJournal:
 
     def write_record(self, record: dict[str, Any]) -> None:
         """``run.json``, replaced whole."""
-        self.write("run.json", (json.dumps(record, indent=2, sort_keys=True) + "\n").encode("utf-8"))
+        self.write("run.json", run_json(record))
 
     def write(self, name: str, data: bytes) -> None:
         """A file of the run folder, replaced whole (temporary file, then rename)."""

@@ -30,7 +30,7 @@ from typing import Any
 from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
 from yterm_gen.link.client import CardClient
-from yterm_gen.link.journal import JournalError
+from yterm_gen.link.journal import JournalError, run_json
 from yterm_gen.link.upload import away_from_park, program_lines, verify
 
 #: What the card prints when it detects a fault; its own stop follows.
@@ -205,14 +205,12 @@ def _before_servo(manifest: dict[str, Any], facts: dict[str, Any]) -> list[str]:
     earlier program left are lifted (they assume defined registers); nothing for a motion."""
     if facts["kind"] != "homing":
         return []
-    from yterm_gen.compiler.park import NO_LIMIT
+    from yterm_gen.compiler.park import NO_LIMIT, axis_fields
 
-    axes = "ABCDEFGH"
-    legs = manifest["platform"]["card_axes"]
-    last = max(axes.index(a) for a in legs)
-    fl = ",".join(str(NO_LIMIT) if a in legs else "" for a in axes[: last + 1])
-    bl = ",".join(str(-NO_LIMIT) if a in legs else "" for a in axes[: last + 1])
-    return [f"FL {fl}", f"BL {bl}"]
+    legs = list(manifest["platform"]["card_axes"])
+    axes = list("ABCDEFGH"[: "ABCDEFGH".index(max(legs)) + 1])  # the card's axis letters, in order
+    return [f"FL {axis_fields(legs, axes, [NO_LIMIT] * len(legs))}",
+            f"BL {axis_fields(legs, axes, [-NO_LIMIT] * len(legs))}"]
 
 
 def load_manifest(path: Path) -> tuple[dict[str, Any], Path, str]:
@@ -640,10 +638,6 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
         (folder / name).write_bytes(data)
     (folder / "run.json").write_bytes(run_json(result["run"]))
 
-
-def run_json(record: dict[str, Any]) -> bytes:
-    """``run.json``'s content."""
-    return (json.dumps(record, indent=2, sort_keys=True) + "\n").encode("utf-8")
 
 
 def _collect_arrays(client: CardClient, log: dict[str, Any], torque_unit: str) -> str:
