@@ -506,17 +506,26 @@ def _codes(client: CardClient, r: Commissioning) -> None:
 def _sample_period(client: CardClient, r: Commissioning, seconds: float, clock: Callable[[], float],
                    sleep: Callable[[float], None]) -> None:
     def reading() -> tuple[float, float]:
-        t0 = clock()
-        ticks = client.query_number("MG TIME")
-        return ticks, 0.5 * (t0 + clock())
+        # The tick is read somewhere between asking and hearing; a busy host stretches that window,
+        # so of three readings the one with the shortest round trip is kept (as NTP does).
+        best: tuple[float, float, float] | None = None
+        for _ in range(3):
+            t0 = clock()
+            ticks = client.query_number("MG TIME")
+            t1 = clock()
+            if best is None or t1 - t0 < best[0]:
+                best = (t1 - t0, ticks, 0.5 * (t0 + t1))
+        assert best is not None
+        return best[1], best[2]
 
     a, ta = reading()
     sleep(seconds)
     b, tb = reading()
     rate = (b - a) / (tb - ta)
+    # The two documented sample rates are 2.4 % apart; a reading within 1 % of one is that one.
     nominal = {1024.0: 1.0 / 1024.0, 1000.0: 0.001}
     near = min(nominal, key=lambda f: abs(rate / f - 1.0))
-    value = nominal[near] if abs(rate / near - 1.0) < 0.005 else 1.0 / rate
+    value = nominal[near] if abs(rate / near - 1.0) < 0.01 else 1.0 / rate
     r.settle("servo.sample_period", value, f"TIME ran {rate:.2f} ticks per host second over {tb - ta:.1f} s "
              f"(TIME counts servo samples)")
 
