@@ -16,6 +16,7 @@ from helpers import assert_opens_anywhere, emulated_run
 from cueing.indicators import CLASSES, channel_scores
 from cueing.simulator import pose_head_motion
 from cueing.vestibular import sensor_states
+from yterm_gen.analysis.actuators import Command
 from yterm_gen.analysis.motion import lowpass
 from yterm_gen.analysis.pipeline import analyze_run, load_run
 from yterm_gen.cli import main
@@ -55,19 +56,29 @@ def test_clock_lengths_and_pose_within_the_encoder_floor(tm1_run) -> None:  # ty
     true = _true_sample(res.inputs.log.card_ticks[inside] + model.variables["YT0"], clock.ticks_per_sample)
     # The fitted segment clock agrees with the emulator's contour start within about a sample.
     assert np.abs(seg - (true - start)).max() < 2.0
-    # Truth rows by sample number.
-    # A TIME tick names its sample to within one (the interpreter reads TIME and TP in the same turn,
-    # not necessarily the same sample): take the nearest of the three, and require it to be the
-    # middle one almost always.
+    # The card takes a line's values one command at a time (compiler.logline): each leg's value is
+    # the truth at its own sample, a few samples around the line's time.
     rows = np.rint(truth.time_s / dt).astype(np.int64)
-    cands = np.stack([np.searchsorted(rows, true + d) for d in (-1, 0, 1)], axis=1)
-    miss = np.abs(act.measured_counts[:, None, :] - truth.true_counts[cands]).max(axis=2)
-    k = cands[np.arange(true.size), np.argmin(miss, axis=1)]
-    assert np.mean(k == cands[:, 1]) > 0.95
-    true_len = plat.encoder.to_lengths(truth.true_counts[k])
-    assert np.abs(act.lengths_m - true_len).max() < 3e-6
-    err = act.measured_poses - truth.poses[k]
-    assert np.abs(err[:, :3]).max() < 3e-6 and np.abs(err[:, 3:]).max() < 10e-6
+    raw = act.measured_counts - (act.commanded_counts - np.column_stack(
+        [Command.from_manifest(manifest).counts(seg + lag)[:, a] for a, lag in enumerate(clock.axis_lag_samples)]))
+    near = np.searchsorted(rows, true)
+    for a in range(6):
+        cands = np.clip(near[:, None] + np.arange(-4, 5)[None, :], 0, rows.size - 1)
+        assert np.abs(raw[:, a, None] - truth.true_counts[cands, a]).min(axis=1).max() < 0.5 + 1e-6  # whole counts
+    # The legs differ in lag by about three samples; brought to the line's time by the command,
+    # lengths and poses agree with the truth there (the clock and the truth differ by a constant
+    # convention of up to a sample or two).
+    start_s = start + seg
+
+    def off(shift: float) -> tuple[float, float, float]:
+        tc = np.column_stack([np.interp(start_s + shift, rows, truth.true_counts[:, a]) for a in range(6)])
+        tp = np.column_stack([np.interp(start_s + shift, rows, truth.poses[:, a]) for a in range(6)])
+        e = act.measured_poses - tp
+        return (float(np.abs(act.lengths_m - plat.encoder.to_lengths(tc)).max()), float(np.abs(e[:, :3]).max()),
+                float(np.abs(e[:, 3:]).max()))
+
+    best = min((off(sh) for sh in np.arange(-2.0, 2.01, 0.25)), key=lambda r: r[0])
+    assert best[0] < 8e-6 and best[1] < 20e-6 and best[2] < 20e-6, best
     assert act.fk_residual_m.max() < 1e-9 and act.fk_iterations.max() <= 4
     # Following error: commanded minus measured, and the card's own TE agrees with the manifest's command.
     stats = act.statistics()
@@ -259,17 +270,35 @@ def test_daq_read_in_the_background_reports_its_errors_and_notes(tm1_run, tmp_pa
 
 
 def test_corrupted_log_lines_are_counted_and_skipped(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # What a line can suffer on the way: cut short, bytes turned into other bytes, one digit of a
+    # position changed (still a number: only the card's check shows it), sent twice, lost.
     run = _copy(tm1_run[0], tmp_path)
+    code, text = _analyze(str(run), "-o", str(tmp_path / "clean"))
+    assert code == 0, text
+    clean = json.loads((tmp_path / "clean" / "summary.json").read_text())["runs"][0]
     lines = (run / "card.log").read_text().splitlines()
     logged = [i for i, ln in enumerate(lines) if ln.startswith("L ")]
     lines[logged[10]] = lines[logged[10]][:25]  # truncated
-    lines[logged[20]] = lines[logged[20]].replace(" ", " 1x", 3)  # corrupted digits
+    lines[logged[20]] = lines[logged[20]].replace(" ", " 1x", 3)  # corrupted characters
+    fields = lines[logged[30]].split(" ")
+    pos = next(i for i, f in enumerate(fields) if len(f) >= 6 and f.isdigit())  # a position, 6 digits or more
+    fields[pos] = fields[pos][:2] + str((int(fields[pos][2]) + 5) % 10) + fields[pos][3:]
+    lines[logged[30]] = " ".join(fields)
+    lines.insert(logged[40] + 1, lines[logged[40]])  # repeated
+    del lines[logged[50] + 1]  # lost (one line further on, for the repeat)
     (run / "card.log").write_text("\n".join(lines) + "\n")
     code, text = _analyze(str(run), "-o", str(tmp_path / "rep"))
     assert code == 0, text
-    assert "2 corrupted or truncated log lines skipped" in text
-    doc = json.loads((tmp_path / "rep" / "summary.json").read_text())
-    assert doc["runs"][0]["log"]["corrupted"] == 2
+    assert "3 corrupted or truncated log lines left out (1 of them failing the card's check)" in text
+    assert "1 log lines received twice" in text and "4 of the card's log lines are absent" in text
+    run_doc = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]
+    assert run_doc["log"] | {"inside_contour": 0} == {"lines": clean["log"]["lines"] - 4, "corrupted": 3,
+                                                       "failed_check": 1, "repeated": 1, "missing": 4,
+                                                       "checked": True, "inside_contour": 0}
+    # The figures are those of the clean log less four lines (the clock fit moves by a hair), not of a
+    # forged one.
+    for leg in ("leg1", "leg6"):
+        assert run_doc["following_error_m"][leg]["max_abs"] <= 1.01 * clean["following_error_m"][leg]["max_abs"]
 
 
 def test_platform_other_than_compiled_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

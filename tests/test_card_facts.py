@@ -30,7 +30,7 @@ def sinking(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untype
 def _log(tmp_path, c, manifest):  # type: ignore[no-untyped-def]
     path = tmp_path / "card.log"
     path.write_bytes(bytes(c.unsolicited))
-    return read_card_log(path, manifest["logging"]["columns"])
+    return read_card_log(path, manifest["logging"]["columns"], manifest["logging"]["check"])
 
 
 @pytest.fixture(scope="module")

@@ -90,8 +90,11 @@ def test_program_structure_and_protections(combined: object) -> None:
     assert f"\rWT {last + 2}\r" in text
     # Log lines: an explicit space before every value (MG prints arguments back to back); time
     # relative to the log's start; torque in volts to 0.1 mV.
-    assert 'MG "L"," ",{F8.0}TIME-YT0{N}' in text and "YT0=TIME" in text
-    assert 'MG " ",_TTA{F1.4}," ",_TTB{F1.4}," ",_TTC{F1.4}{N}' in text
+    assert 'MG "L"," ",{F8.0}YLT{N}' in text and "YT0=TIME" in text and "YLT=TIME-YT0" in text
+    # The values are taken into variables, checked there and printed from there (compiler.logline);
+    # torque as whole 0.1 mV, so that it is a term of the check.
+    assert "YLQA=@INT[_TTA*10000]" in text and 'MG " ",YLQA{F5.0}," ",YLQB{F5.0}," ",YLQC{F5.0}{N}' in text
+    assert "YLK=YLK2+(14*YLQA)" in text and 'MG " ",YLK{F10.0}\r' in text
     # What CW changed is restored before the program stops; thread 0 stays to catch faults.
     assert "\rCW 1;CW ,1\r" in text and 'MG {^13}{^10}"YTGEN DONE"\rCW 2;CW ,0\r#PARKED\rWT 100\rJP #PARKED\r' in text
     # Handlers never return into the contour and never end thread 0: they all take #YSTOP, which

@@ -167,6 +167,31 @@ def test_card_log_with_and_without_host_times(tmp_path: Path) -> None:
     assert parsed.host_s is None and parsed.values.shape == (2, 2)
 
 
+def test_card_log_check_leaves_out_changed_repeated_and_counts_lost_lines(tmp_path: Path) -> None:
+    from yterm_gen.compiler.logline import check_value, manifest_entry
+    from yterm_gen.card import load_card_profile, default_card_path
+
+    profile = load_card_profile(default_card_path())
+    check = manifest_entry(("pos", "torque"), ["A"], profile)
+    assert check["weights"] == [2, 3] and check["scale"] == {"torque_A": 1e-4}
+
+    def line(t: int, pos: int, torque: int) -> str:
+        return f"L {t:8d} {pos:7d} {torque:5d} {check_value(t, [pos, torque]):10d}"
+
+    rows = [line(100 + 150 * k, 227000 + 7 * k, -1234 + k) for k in range(8)]
+    rows[2] = rows[2].replace("227014", "227914")  # one digit: a valid number, a wrong check
+    rows.insert(4, rows[3])  # received twice
+    del rows[6]  # lost
+    log = tmp_path / "card.log"
+    log.write_text("".join(f"{0.1 * k:.2f}\t{r}\n" for k, r in enumerate(rows)))
+    parsed = read_card_log(log, ["time", "pos_A", "torque_A"], check)
+    assert parsed.card_ticks.tolist() == [100.0, 250.0, 550.0, 700.0, 1000.0, 1150.0]
+    assert (parsed.corrupted, parsed.failed_check, parsed.repeated, parsed.missing) == (1, 1, 1, 2)
+    np.testing.assert_allclose(parsed.values[:, 1], [-0.1234, -0.1233, -0.1231, -0.1230, -0.1228, -0.1227])
+    # Larger than 2^14 the time is taken modulo 16384 in the check, as the card computes it.
+    assert check_value(16384 * 3 + 5, [1, 2]) == 5 + 2 + 6
+
+
 def test_a_second_segment_is_left_out_and_said(lvm_dir: Path, tmp_path: Path) -> None:
     # short.lvm with a second segment (its own header, then rows) after the first's ten rows,
     # and a comment that holds the segment marks mid-line, which opens nothing.

@@ -95,17 +95,25 @@ class ClockFit:
     residual_max_counts: float
     lines_used: int
     reference: str
+    #: Each axis's values are taken this many samples after the line's time, on average (the
+    #: card takes a line's values one command at a time, :mod:`yterm_gen.compiler.logline`).
+    axis_lag_samples: tuple[float, ...] = ()
 
     def samples(self, ticks: FloatArray) -> FloatArray:
         """Segment-clock samples of card ticks."""
         return self.scale * (np.asarray(ticks, dtype=np.float64) / self.ticks_per_sample) - self.offset_samples
+
+    def axis_samples(self, ticks: FloatArray, axes: int) -> FloatArray:
+        """Segment-clock samples at which each axis's values of each line were taken, ``(n, axes)``."""
+        lag = np.asarray(self.axis_lag_samples or (0.0,) * axes, dtype=np.float64)
+        return self.samples(ticks)[:, None] + lag[None, :]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
         return {"ticks_per_sample": self.ticks_per_sample, "offset_samples": round(self.offset_samples, 4),
                 "scale": round(self.scale, 9), "residual_rms_counts": round(self.residual_rms_counts, 4),
                 "residual_max_counts": round(self.residual_max_counts, 4), "lines_used": self.lines_used,
-                "reference": self.reference}
+                "reference": self.reference, "axis_lag_samples": [round(v, 3) for v in self.axis_lag_samples]}
 
 
 def _columns(log: CardLog, field: str, axes: list[str]) -> FloatArray | None:
@@ -190,21 +198,52 @@ def fit_card_clock(log: CardLog, command: Command, axes: list[str], ticks_per_sa
         scale += float(delta[1])
         if abs(delta[0]) < 1e-4 and abs(delta[1]) < 1e-10:
             break
+    # Each axis's lag behind the line's time (its values are taken a few commands apart), by
+    # Gauss-Newton on that axis alone, the common offset and rate held.
+    n_axes = ref.shape[1]
+    lag = np.zeros(n_axes)
+    s = scale * raw - offset
+    for _ in range(4):
+        sa = s[:, None] + lag[None, :]
+        d = _axis_counts(command, sa) - ref
+        g = _axis_slope(command, sa)
+        use = ((sa > 0) & (sa < command.end_sample) & (np.abs(g) > 1e-9) & (np.abs(d) < 20.0 + 4.0 * np.abs(g)))
+        num = np.where(use, g * d, 0.0).sum(axis=0)
+        den = np.where(use, g * g, 0.0).sum(axis=0)
+        step_lag = np.where(den > 0, -num / np.where(den > 0, den, 1.0), 0.0)
+        lag += np.clip(step_lag, -4.0, 4.0)
+        if np.abs(step_lag).max() < 1e-4:
+            break
+    # The common offset takes the axes' mean lag: the line's time is where the axes are on average.
+    offset -= float(lag.mean())
+    lag -= lag.mean()
     s = scale * raw - offset
     inside = (s >= 0) & (s <= command.end_sample)
     if np.count_nonzero(inside) < 3:
         raise InputError("card log: fewer than 3 lines fall inside the contour; is this the run of that program?")
-    res = (command.counts(s) - ref)[inside]
+    sa = s[:, None] + lag[None, :]
+    res = (_axis_counts(command, sa) - ref)[inside]
     rms, worst = float(np.sqrt(np.mean(res**2))), float(np.abs(res).max())
     # TIME ticks are whole milliseconds: a line's time is uncertain by about one sample, so the
     # command it is compared with is uncertain by one sample of slope.
-    allowed = 4.0 + 1.5 * np.abs(command.slope(s)[inside])
+    allowed = 4.0 + 1.5 * np.abs(_axis_slope(command, sa)[inside])
     if err is not None and np.mean(np.abs(res) > allowed) > 0.05:
         raise InputError(f"card log: the logged reference position departs from the manifest's contour (by up to "
                          f"{worst:.0f} counts); the log is not from this program")
     if ambiguous:
         raise InputError("card log: it matches the contour at two different starts; refusing to guess the clock")
-    return ClockFit(ticks_per_sample, offset, scale, rms, worst, int(np.count_nonzero(inside)), what)
+    return ClockFit(ticks_per_sample, offset, scale, rms, worst, int(np.count_nonzero(inside)), what,
+                    tuple(float(v) for v in lag))
+
+
+def _axis_counts(command: Command, sa: FloatArray) -> FloatArray:
+    """Each axis's commanded counts at its own samples ``sa`` ``(n, axes)``."""
+    return np.column_stack([command.counts(sa[:, a])[:, a] for a in range(sa.shape[1])])
+
+
+def _axis_slope(command: Command, sa: FloatArray) -> FloatArray:
+    """Each axis's commanded slope at its own samples ``sa`` ``(n, axes)``."""
+    return np.column_stack([command.slope(sa[:, a])[:, a] for a in range(sa.shape[1])])
 
 
 @dataclass(frozen=True)
@@ -276,13 +315,20 @@ def analyze_actuators(log: CardLog, clock: ClockFit, command: Command, platform:
     err = _columns(log, "err", axes)
     s = clock.samples(log.card_ticks)
     inside = (s >= 0) & (s <= command.end_sample)
+    sa = clock.axis_samples(log.card_ticks, pos.shape[1])[inside]
     s, pos = s[inside], pos[inside]
     cmd = command.counts(s)
+    cmd_own = _axis_counts(command, sa)
+    # The following error is each axis's own (command and position at the instant its values were
+    # taken); the positions of a line are brought to the line's time by the command's change over
+    # each axis's lag (the following error is taken as constant over those few samples), so that
+    # the six legs of a pose are of one instant.
+    pos_line = pos + (cmd - cmd_own)
     enc = platform.encoder
-    lengths = enc.to_lengths(pos)
-    fe = enc.to_lengths(cmd) - lengths
+    lengths = enc.to_lengths(pos_line)
+    fe = enc.to_lengths(cmd_own) - enc.to_lengths(pos)
     geom = platform.geometry
     fk = forward_kinematics_trajectory(lengths, geom, geom.home_pose)
     fk_cmd = forward_kinematics_trajectory(enc.to_lengths(cmd), geom, geom.home_pose)
-    return ActuatorAnalysis(s * command.sample_period_s, pos, cmd, None if err is None else err[inside], lengths, fe,
-                            fk.poses, fk_cmd.poses, fk.iterations, fk.residual_m, fk.failures + fk_cmd.failures)
+    return ActuatorAnalysis(s * command.sample_period_s, pos_line, cmd, None if err is None else err[inside], lengths,
+                            fe, fk.poses, fk_cmd.poses, fk.iterations, fk.residual_m, fk.failures + fk_cmd.failures)

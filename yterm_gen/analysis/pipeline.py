@@ -176,9 +176,8 @@ def load_run(folder: Path, platform: Platform, daq_file: Path | None = None,
         if log.corrupted:
             warnings.append(f"arrays.csv: {log.corrupted} unusable rows skipped")
     else:
-        log = read_card_log(folder / "card.log", logging["columns"])
-        if log.corrupted:
-            warnings.append(f"card.log: {log.corrupted} corrupted or truncated log lines skipped")
+        log = read_card_log(folder / "card.log", logging["columns"], logging.get("check"))
+        warnings.extend(log.notes("card.log"))
     return RunInputs(folder, man, log, pending, warnings, reference)
 
 
@@ -303,6 +302,8 @@ def run_summary(res: RunAnalysis) -> dict[str, Any]:
         "folder": res.inputs.folder.name,
         "program": {"name": man["name"], "sha256": man["program"]["sha256"]},
         "log": {"lines": int(res.inputs.log.card_ticks.size), "corrupted": res.inputs.log.corrupted,
+                "failed_check": res.inputs.log.failed_check, "repeated": res.inputs.log.repeated,
+                "missing": res.inputs.log.missing, "checked": res.inputs.log.checked,
                 "inside_contour": int(res.actuators.time_s.size)},
         "card_clock": res.clock.to_dict(),
         "alignment": None if res.alignment is None else {

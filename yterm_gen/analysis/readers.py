@@ -8,8 +8,10 @@ reported as truncated.
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -440,7 +442,7 @@ def _read_tdms(path: Path) -> DaqTable:
 
 @dataclass
 class CardLog:
-    """The card's streamed log lines."""
+    """The card's log lines, those that can be trusted, in order of the card's time."""
 
     card_ticks: FloatArray
     host_s: FloatArray | None
@@ -448,9 +450,30 @@ class CardLog:
     values: FloatArray
     corrupted: int
     messages: list[str]
+    #: Lines whose check did not agree with their values (counted in ``corrupted`` too).
+    failed_check: int = 0
+    #: Lines read a second time (the same card time), left out.
+    repeated: int = 0
+    #: Lines missing between the first and the last, from the gaps in the card's time.
+    missing: int = 0
+    #: Whether the lines carried the card's check.
+    checked: bool = False
+
+    def notes(self, name: str) -> list[str]:
+        """What was left out of the log and why, one sentence each (empty if nothing was)."""
+        out = []
+        if self.corrupted:
+            why = (f" ({self.failed_check} of them failing the card's check)" if self.failed_check else "")
+            out.append(f"{name}: {self.corrupted} corrupted or truncated log lines left out{why}")
+        if self.repeated:
+            out.append(f"{name}: {self.repeated} log lines received twice; the repeats are left out")
+        if self.missing:
+            out.append(f"{name}: {self.missing} of the card's log lines are absent (gaps in its time), those left out "
+                       "included")
+        return out
 
 
-def read_card_log(path: Path, columns: list[str]) -> CardLog:
+def read_card_log(path: Path, columns: list[str], check: dict[str, Any] | None = None) -> CardLog:
     """Parse ``card.log`` (``host_seconds<TAB>L ...``) or a YTerm capture (``L ...`` only).
 
     Parameters
@@ -459,19 +482,29 @@ def read_card_log(path: Path, columns: list[str]) -> CardLog:
         Log file.
     columns : list of str
         The manifest's logging columns: ``time`` then ``<field>_<axis>``.
+    check : dict, optional
+        The manifest's ``logging.check`` (:mod:`yterm_gen.compiler.logline`): each line then ends
+        in the card's check of its values, and a line whose check disagrees is left out; its
+        ``scale`` turns logged integers back into the card's unit. Logs of programs compiled
+        before the check have none.
 
     Returns
     -------
     log : CardLog
-        TIME ticks, host times (None for a capture without them), values, and the number of
-        corrupted or truncated ``L`` lines that were skipped.
+        TIME ticks, host times (None for a capture without them), values, and how many lines
+        were left out: corrupted or truncated, failing the check, repeated; and how many are
+        missing between the first and the last.
     """
+    from yterm_gen.compiler.logline import verify
+
     try:
         text = path.read_text(encoding="ascii", errors="replace")
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    width = len(columns) + (1 if check else 0)
     ticks, host, vals, messages = [], [], [], []
-    corrupted = 0
+    corrupted = failed = repeated = 0
+    seen: set[float] = set()
     stamped = None
     for raw in text.splitlines():
         stamp, tab, rest = raw.partition("\t")
@@ -492,16 +525,38 @@ def read_card_log(path: Path, columns: list[str]) -> CardLog:
         except ValueError:
             corrupted += 1
             continue
-        if len(nums) != len(columns):
+        if len(nums) != width or not all(math.isfinite(v) for v in nums):
             corrupted += 1
             continue
+        if check and not verify(nums[0], nums[1:-1], nums[-1]):
+            corrupted += 1
+            failed += 1
+            continue
+        if nums[0] in seen:
+            repeated += 1
+            continue
+        seen.add(nums[0])
         ticks.append(nums[0])
-        vals.append(nums[1:])
+        vals.append(nums[1:len(columns)])
         host.append(t_host)
     if not ticks:
-        raise InputError(f"{path}: no log lines ('L ...') with {len(columns)} values")
-    return CardLog(np.array(ticks), np.array(host) if stamped else None, columns[1:], np.array(vals), corrupted,
-                   messages)
+        raise InputError(f"{path}: no log lines ('L ...') with {width} values"
+                         + (f" ({corrupted} lines left out as corrupted)" if corrupted else ""))
+    order = np.argsort(np.array(ticks), kind="stable")
+    t = np.array(ticks)[order]
+    values = np.array(vals)[order]
+    if check and check.get("scale"):
+        for name, factor in check["scale"].items():
+            if name in columns[1:]:
+                values[:, columns[1:].index(name)] *= float(factor)
+    missing = 0
+    if t.size > 2:
+        gaps = np.diff(t)
+        period = float(np.median(gaps))
+        if period > 0:
+            missing = int(np.sum(np.maximum(np.round(gaps / period) - 1.0, 0.0)))
+    return CardLog(t, np.array(host)[order] if stamped else None, columns[1:], values, corrupted, messages,
+                   failed, repeated, missing, bool(check))
 
 
 def read_card_arrays(path: Path, logging: dict[str, object], ticks_per_sample: float,

@@ -30,6 +30,7 @@ from yterm_gen.compiler.assemble import (
 from yterm_gen.compiler.edges import Edges, rest_at_edges
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
+from yterm_gen.compiler.logline import CHECK_FORMAT, manifest_entry, snapshot_name, snapshot_statements
 from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis, register_spans
 from yterm_gen.compiler.plan import (
     FIELDS,
@@ -921,16 +922,19 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
     log_body: list[Line] = []
     wait_ms = max(1, round(log.period_s * 1000.0))
     if log.strategy == "stream":
+        # The line's values are taken into variables first and checked there (compiler.logline).
         # MG prints its arguments back to back: an explicit " " goes before every value, so that a
         # negative number never runs into the one before it. {N} continues the line.
-        stmts = [f'MG "L"," ",{_fmt(TIME_FORMAT)}TIME-YT0{{N}}']
-        sigs = [(f, a) for f in log.fields for a in log.axes]
-        for k in range(0, len(sigs), 3):
-            chunk = sigs[k : k + 3]
-            last = k + 3 >= len(sigs)
-            stmts.append("MG " + ",".join(f'" ",_{FIELDS[f][0]}{a}{_fmt(field_format(f, profile))}' for f, a in chunk)
-                         + ("" if last else "{N}"))
-        log_body = [Line(s) for s in stmts]
+        snap = pack(snapshot_statements(log.fields, log.axes, profile), profile["program.line_chars"])
+        snap[0] = Line(snap[0].code, "the line's time and values, then its check (docs/analyze.md)")
+        stmts = [f'MG "L"," ",{_fmt(TIME_FORMAT)}YLT{{N}}']
+        items = [(snapshot_name(f, a), field_format(f, profile)) for f in log.fields for a in log.axes]
+        items.append(("YLK", CHECK_FORMAT))
+        for k in range(0, len(items), 3):
+            chunk = items[k : k + 3]
+            last = k + 3 >= len(items)
+            stmts.append("MG " + ",".join(f'" ",{name}{_fmt(fmt)}' for name, fmt in chunk) + ("" if last else "{N}"))
+        log_body = [*snap, *(Line(s) for s in stmts)]
         log_start = [Line("YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread; its time column counts "
                           "servo samples from here")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
@@ -1155,7 +1159,9 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
         "kind": "motion", "start_label": "#RUN", "end_message": "YTGEN DONE",
         "logging": {"strategy": log.strategy, "fields": list(log.fields), "period_s": log.period_s,
                     "columns": log.columns, "samples": log.samples, "arrays": log.arrays,
-                    "line_format": ("L TIME " + " ".join(log.columns[1:])) if log.strategy == "stream" else None,
+                    "line_format": ("L TIME " + " ".join(log.columns[1:]) + " CHECK") if log.strategy == "stream"
+                    else None,
+                    "check": (manifest_entry(log.fields, log.axes, profile) if log.strategy == "stream" else None),
                     "bytes_per_s": log.bytes_per_s, "reason": log.reason, "rejected": log.rejected},
         "sync": {"bit_run": sync.bit_run, "bit_sync": sync.bit_sync, "period_s": sync.period_s,
                  "latency_samples": 1,

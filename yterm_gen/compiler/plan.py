@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from yterm_gen.card import CardProfile
+from yterm_gen.compiler.logline import CHECK_FORMAT
 from yterm_gen.errors import YtgenError
 
 #: Logged fields: the operand (``_TPA``) and the letter naming its arrays.
@@ -113,13 +114,10 @@ def logged_torque_unit(logging: dict[str, Any], card_profile: dict[str, Any]) ->
 
 
 def field_format(name: str, profile: CardProfile) -> tuple[int, int]:
-    """``{Fn.m}`` of a logged field: counts as integers, torque in the unit the card reports it.
-
-    Volts (+-9.998) keep 0.1 mV with ``{F1.4}``; DAC units (+-32767) are integers.
-    """
-    if name == "torque":
-        return (1, 4) if profile["format.torque_unit"] == "volts" else (5, 0)
-    return {"pos": (7, 0), "err": (6, 0)}[name]
+    """``{Fn.m}`` of a streamed field: every value an integer, so that the line's check is exact
+    (:mod:`yterm_gen.compiler.logline`): counts, and torque in whole 0.1 mV (+-99 980 where the
+    card reports volts) or DAC units (+-32 767)."""
+    return {"pos": (7, 0), "err": (6, 0), "torque": (5, 0)}[name]
 
 
 def value_chars(fmt: tuple[int, int]) -> int:
@@ -128,13 +126,14 @@ def value_chars(fmt: tuple[int, int]) -> int:
 
 
 def stream_line_chars(fields: tuple[str, ...], n_axes: int, profile: CardProfile) -> int:
-    """Characters of one streamed log line: ``L``, TIME and the fields, each behind a space, and CR LF.
+    """Characters of one streamed log line: ``L``, TIME, the fields and the check, each behind a
+    space, and CR LF.
 
     ``MG`` prints its arguments back to back, so the program puts an explicit space before every
     value; the sign position is counted for every value (a space or ``-``).
     """
     per_value = sum((1 + value_chars(field_format(f, profile))) * n_axes for f in fields)
-    return 1 + 1 + value_chars(TIME_FORMAT) + per_value + 2
+    return 1 + 1 + value_chars(TIME_FORMAT) + per_value + 1 + value_chars(CHECK_FORMAT) + 2
 
 
 def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: CardProfile,
@@ -204,8 +203,10 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
     for strategy in order:
         if strategy == "stream":
             if stream_ok:
+                # The snapshot (time and each value), the check in steps of six terms, the MGs.
+                commands = 1 + n_sig + 1 + max(1, math.ceil(n_sig / 6)) + 1 + math.ceil(n_sig / 3) + 2
                 return LogPlan("stream", req.fields, req.period_s, columns, 0, rate, chars, 0, [],
-                               2 + math.ceil(n_sig / 3), "fits: " + stream_why.split(": ", 1)[1], rejected, list(axes))
+                               commands, "fits: " + stream_why.split(": ", 1)[1], rejected, list(axes))
             rejected.append(stream_why)
         elif strategy == "arrays":
             if arrays_ok:

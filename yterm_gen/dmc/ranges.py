@@ -14,6 +14,7 @@ value it computes can leave the range. This module proves that by interval arith
   a variable the program never assigns (the host sets it) may hold anything;
 * ``((a+b)+@ABS[a-b])/2`` and ``((a+b)-@ABS[a-b])/2``, the programs' max and min, get the span of
   the max and min (interval arithmetic alone loses that the two terms are related);
+* ``a-(c*@INT[a/c])`` with a literal ``c > 0``, a remainder, lies within (-c, c);
 * a counter (``V=V+c`` or ``V=V-c`` with a literal ``c``) is taken to stay in range: it would
   need 2^31 / |c| steps to leave it (for the programs' counters, at one step a loop of 100 ms,
   years), and its span is the whole range;
@@ -94,6 +95,23 @@ def _minmax(e: Expr) -> tuple[str, Expr, Expr] | None:
     return ("max" if top.value == "+" else "min"), a, b
 
 
+def _remainder(e: Expr) -> float | None:
+    """``a-(c*@INT[a/c])`` with a literal ``c > 0`` -> ``c``: the remainder of ``a`` by ``c``."""
+    if e.kind != "bin" or e.value != "-":
+        return None
+    a, prod = e.args
+    if prod.kind != "bin" or prod.value != "*" or prod.args[0].kind != "num":
+        return None
+    c = float(prod.args[0].value)  # type: ignore[arg-type]
+    whole = prod.args[1]
+    if c <= 0 or whole.kind != "func" or whole.value != "INT":
+        return None
+    quot = whole.args[0]
+    if quot.kind != "bin" or quot.value != "/" or quot.args != (a, Expr("num", c)):
+        return None
+    return c
+
+
 class Bounds:
     """Spans of a program's values.
 
@@ -142,6 +160,10 @@ class Bounds:
                 if x is not None and y is not None:
                     out = (Span(max(x.lo, y.lo), max(x.hi, y.hi)) if mm[0] == "max"
                            else Span(min(x.lo, y.lo), min(x.hi, y.hi)))
+            c = _remainder(e)
+            if c is not None:
+                # @INT truncates toward zero: the remainder has the sign of a, and |r| < c.
+                out = Span(0.0 if a.lo >= 0 else -c, 0.0 if a.hi <= 0 else c)
         else:
             out = FULL
         if check and out is not None and not out.inside():
@@ -176,7 +198,11 @@ def _function(f: str, x: Span) -> Span:
         if x.hi <= 0:
             return Span(-x.hi, -x.lo)
         return Span(0.0, max(-x.lo, x.hi))
-    if f in ("INT", "RND"):
+    if f == "INT":
+        # The integer part, truncated toward zero (or floored: either way no more than floor(hi)
+        # for hi >= 0, no less than floor(lo)).
+        return Span(math.floor(x.lo), math.floor(x.hi) if x.hi >= 0 else math.ceil(x.hi))
+    if f == "RND":
         return Span(math.floor(x.lo), math.ceil(x.hi))
     if f == "FRAC":
         return Span(-1.0, 1.0)
