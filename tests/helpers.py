@@ -152,13 +152,14 @@ def homed_card(servo: bool = True, profile=None, platform=None, **options):  # t
     return model, c
 
 
-def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None):  # type: ignore[no-untyped-def]
+def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None, idle_s: float = 0.0):  # type: ignore[no-untyped-def]
     """Compile a motion, home an emulated card with the servo model, upload the motion and run it.
 
     ``motion`` is a bundled motion's name or a path. The card records its ground truth at every
     sample from half a second before the start (the lab's DAQ records before the program starts).
     ``log`` is a LogRequest (the compiler's default otherwise); ``facts`` gives the emulated card
     profile facts other than the bundled profile's (the compiler still reads the bundled one).
+    ``idle_s`` more seconds pass on the card before the run (another run's card time).
     Returns (model, client, compile result) after "YTGEN DONE".
     """
     from pathlib import Path
@@ -183,7 +184,7 @@ def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None)
     model, c = homed_card(True, profile, platform)
     upload(c, res.files[f"{res.manifest['name']}.dmc"].decode("ascii"), park=res.manifest["park"])
     model.truth_every = 1
-    model.tick(0.5)
+    model.tick(0.5 + idle_s)
     c.send("SH ABCDEF")
     c.send("YHB=20;XQ #RUN")
     got = run_until(model, c, [b"YTGEN DONE", b"YTGEN POSERR", b"YTGEN CMDERR", b"YTGEN LIMIT", b"YTGEN NOT",
@@ -195,7 +196,7 @@ def run_on_emulator(motion: str = "tm1.csv", log=None, *, facts=None, opts=None)
 
 
 def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1e-4, offset_s: float = 0.137,
-                 stamped: bool = False, seed: int = 2, log=None):  # type: ignore[no-untyped-def]
+                 stamped: bool = False, seed: int = 2, log=None, idle_s: float = 0.0):  # type: ignore[no-untyped-def]
     """Run a bundled motion on the emulator (:func:`run_on_emulator`) and write a run folder.
 
     The folder holds what ``ytgen run`` writes (card.log, arrays.csv for the array strategies,
@@ -211,7 +212,7 @@ def emulated_run(folder, motion: str = "tm1.csv", *, card_clock_error: float = 1
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    model, c, res = run_on_emulator(motion, log)
+    model, c, res = run_on_emulator(motion, log, idle_s=idle_s)
     lines = [ln.strip() for ln in c.unsolicited.decode("ascii", "replace").splitlines()]
     text = "".join((f"{0.05 * i:.3f}\t{ln}\n" if stamped else f"{ln}\n") for i, ln in enumerate(lines) if ln)
     (folder / "card.log").write_text(text)

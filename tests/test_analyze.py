@@ -292,13 +292,55 @@ def test_corrupted_log_lines_are_counted_and_skipped(tm1_run, tmp_path: Path) ->
     assert "3 corrupted or truncated log lines left out (1 of them failing the card's check)" in text
     assert "1 log lines received twice" in text and "4 of the card's log lines are absent" in text
     run_doc = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]
-    assert run_doc["log"] | {"inside_contour": 0} == {"lines": clean["log"]["lines"] - 4, "corrupted": 3,
+    assert run_doc["log"] | {"inside_contour": 0, "coverage": 1.0, "covered_s": 0} == {"lines": clean["log"]["lines"] - 4, "corrupted": 3,
                                                        "failed_check": 1, "repeated": 1, "missing": 4,
-                                                       "checked": True, "inside_contour": 0}
+                                                       "checked": True, "inside_contour": 0, "coverage": 1.0,
+                                                       "covered_s": 0}
     # The figures are those of the clean log less four lines (the clock fit moves by a hair), not of a
     # forged one.
     for leg in ("leg1", "leg6"):
         assert run_doc["following_error_m"][leg]["max_abs"] <= 1.01 * clean["following_error_m"][leg]["max_abs"]
+
+
+def test_a_log_cut_short_is_analysed_over_what_it_covers(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = _copy(tm1_run[0], tmp_path)
+    lines = (run / "card.log").read_text().splitlines()
+    logged = [i for i, ln in enumerate(lines) if ln.startswith("L ")]
+    cut = logged[int(0.4 * len(logged))]
+    (run / "card.log").write_text("\n".join(lines[:cut]) + "\n")
+    code, text = _analyze(str(run), "-o", str(tmp_path / "rep"))
+    assert code == 0, text
+    assert "warning: the log covers 0.25 to " in text and "the analysis covers that span only" in text
+    doc = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]
+    full = float(tm1_run[3]["contour"]["end_sample"]) * tm1_run[3]["card_profile"]["sample_period_s"]
+    assert 0.25 < doc["log"]["coverage"] < 0.5 and doc["log"]["covered_s"][1] < 0.5 * full
+    # No sample past the last line: the kinematic head motion ends where the log ends.
+    for path in (tmp_path / "rep" / "head_motion.csv", tmp_path / "rep" / "sensor_states.csv"):
+        assert float(path.read_text().splitlines()[-1].split(",")[0]) <= doc["log"]["covered_s"][1] + 1e-6
+
+
+def test_a_daq_file_of_another_run_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # The same program run again later (the card's clock 3.7 s further on): its DAQ file aligns as
+    # well as this run's would, but carries the other run's identity on its sync line.
+    other = tmp_path / "other"
+    emulated_run(other, "tm1.csv", card_clock_error=DRIFT, offset_s=0.137, idle_s=3.7)
+    ids = [re.search(r"YTGEN RUN\s+(\d+)", (f / "card.log").read_text()) for f in (tm1_run[0], other)]
+    assert ids[0] and ids[1] and ids[0].group(1) != ids[1].group(1)
+    run = _copy(tm1_run[0], tmp_path)
+    shutil.copy(other / "daq.lvm", run / "daq.lvm")
+    _refused(run, f"is another run's DAQ file (its sync identity is {ids[1].group(1)}; this run's card.log says "
+                  f"{ids[0].group(1)})")
+
+
+def test_a_daq_file_without_the_runs_identity_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # A DAQ started late, after the identity went by: it cannot be shown to be of this run.
+    run = _copy(tm1_run[0], tmp_path)
+    lines = (run / "daq.lvm").read_bytes().decode("cp1252").splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("X_Value")) + 1
+    step = float(next(ln for ln in lines if ln.startswith("Delta_X")).split("\t")[1])
+    del lines[head:head + int(5.0 / step)]  # the first five seconds: the lift and most of the identity
+    (run / "daq.lvm").write_bytes(("\r\n".join(lines) + "\r\n").encode("cp1252"))
+    _refused(run, "its sync channel holds no run identity before the contour")
 
 
 def test_platform_other_than_compiled_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -183,3 +183,7 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
     done = run_cli("analyze", str(run), "-o", str(tmp_path / "report"))
     assert done.returncode == 0, done.stderr
     assert "running" in done.stderr or "running" in done.stdout
+    # Analysed over what was logged only, and said so.
+    assert "the log covers" in done.stderr
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())["runs"][0]
+    assert 0.0 < summary["log"]["coverage"] < 0.6

@@ -49,6 +49,53 @@ def sync_edges(time_s: FloatArray, volts: FloatArray, threshold: float | None = 
     return time_s[idx] + frac * (time_s[idx + 1] - time_s[idx])
 
 
+def decode_identity(edges_s: FloatArray, spec: dict[str, float]) -> tuple[int, FloatArray] | None:
+    """The run identity the program put on the sync line before its contour, and the edges left.
+
+    Parameters
+    ----------
+    edges_s : (k,) ndarray
+        Edge times of the sync line [s], both directions, in order.
+    spec : dict
+        The manifest's ``sync.identity``: ``bits``, ``mark_ms``, ``gap_ms``, ``zero_ms``,
+        ``one_ms`` (:data:`yterm_gen.compiler.plan.IDENTITY`).
+
+    Returns
+    -------
+    found : (int, ndarray) or None
+        The identity (least significant bit first on the line) and the edges without the
+        identity's; None when no mark followed by as many well-formed bits is found. Widths may
+        be off by 25 % (``WT`` may count servo samples rather than milliseconds, profile fact).
+    """
+    e = np.asarray(edges_s, dtype=np.float64)
+    bits = int(spec["bits"])
+    need = 2 + 2 * bits
+    mark, gap = spec["mark_ms"] / 1000.0, spec["gap_ms"] / 1000.0
+    zero, one = spec["zero_ms"] / 1000.0, spec["one_ms"] / 1000.0
+
+    def near(w: float, target: float) -> bool:
+        return abs(w / target - 1.0) <= 0.25
+
+    for i in range(e.size - need + 1):
+        if not near(e[i + 1] - e[i], mark):
+            continue
+        value, ok = 0, True
+        for k in range(bits):
+            lo, hi = e[i + 1 + 2 * k], e[i + 2 + 2 * k]
+            width = e[i + 3 + 2 * k] - hi
+            if not near(hi - lo, gap):
+                ok = False
+                break
+            if near(width, one):
+                value |= 1 << k
+            elif not near(width, zero):
+                ok = False
+                break
+        if ok:
+            return value, np.concatenate([e[:i], e[i + need:]])
+    return None
+
+
 @dataclass(frozen=True)
 class Alignment:
     """``daq_time = offset_s + scale * card_time``."""

@@ -27,7 +27,7 @@ from yterm_gen.analysis.actuators import (
     analyze_actuators,
     fit_card_clock,
 )
-from yterm_gen.analysis.align import Alignment, align, sync_edges
+from yterm_gen.analysis.align import Alignment, align, decode_identity, sync_edges
 from yterm_gen.analysis.motion import (
     HeadMotion,
     commanded_poses,
@@ -199,6 +199,8 @@ class RunAnalysis:
     margins: tuple[float, float] | None
     #: Output unit of the vestibular model the sensor-states are in ("" without a reference).
     unit: str = ""
+    #: Share of the motion's samples the log covers (1 for a complete run).
+    coverage: float = 1.0
 
 
 def _grid(reference: dict[str, FloatArray] | None, command: Command) -> FloatArray:
@@ -239,6 +241,14 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
     step("actuators and poses")
     act = analyze_actuators(inputs.log, clock, command, platform, axes)
     grid = _grid(inputs.reference, command)
+    # Only what was logged is analysed: a run that ended early, or a log cut short, covers part
+    # of the contour (a head motion beyond the last line would be the command's, not the run's).
+    covered = _covered(act.time_s, grid, command, float(man["logging"].get("period_s") or 0.0))
+    if not covered.all():
+        start, end = float(grid[covered][0]), float(grid[covered][-1])
+        inputs.warnings.append(f"the log covers {start:.2f} to {end:.2f} s of the {grid[-1]:.2f} s motion "
+                               f"({covered.mean():.0%}); the analysis covers that span only")
+        grid = grid[covered]
     step("head motion")
     cmd_poses = commanded_poses(command, platform, grid)
     commanded = poses_head_motion(grid, cmd_poses, platform, cutoff_hz, "command")
@@ -252,7 +262,7 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
             raise InputError(f"{daq_setup.path}: no channel with quantity 'sync'; the DAQ cannot be aligned")
         card_t = (np.array([t["sample"] for t in man["sync"]["toggles"]], dtype=np.float64)
                   + man["sync"]["latency_samples"]) * dt
-        edges = sync_edges(daq.time_s, daq.channel(sync.column))
+        edges = _identified_edges(sync_edges(daq.time_s, daq.channel(sync.column)), man, inputs, daq.path)
         fit = align(card_t, edges)
         step("IMU")
         imu = imu_head_motion(daq, daq_setup, fit, platform, grid, cutoff_hz, kin)
@@ -270,17 +280,59 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
         model = load_vestibular(cue["vestibular_model"])
         unit = model.output_unit
         assert inputs.reference is not None
-        s_ref = inputs.reference["s_ref"]
+        s_ref = inputs.reference["s_ref"][covered]
         margins = (float(cue["margins"]["otolith"]), float(cue["margins"]["canal"]))
         gdt = float(grid[1] - grid[0])
-        states["planned"] = inputs.reference["s_sim"]
+        states["planned"] = inputs.reference["s_sim"][covered]
         for hm in (commanded, kin, imu):
             if hm is not None:
                 states[hm.source] = sensor_states(model, hm.specific_force, hm.angular_rate, gdt)
         for name, s in states.items():
             scores[name] = {ch: channel_scores(s_ref[:, k], s[:, k], gdt, margins[0] if k < 3 else margins[1])
                             for k, ch in enumerate(CHANNELS)}
-    return RunAnalysis(inputs, clock, act, grid, commanded, kin, imu, fit, s_ref, states, scores, margins, unit)
+    return RunAnalysis(inputs, clock, act, grid, commanded, kin, imu, fit, s_ref, states, scores, margins, unit,
+                       float(covered.mean()))
+
+
+def _covered(logged_s: FloatArray, grid: FloatArray, command: Command, period_s: float) -> NDArray[np.bool_]:
+    """The grid samples within the span the log covers: from its first line inside the contour
+    to its last, taken to the contour's start and end when the log reaches within 1.5 periods of
+    them (the logger's own period)."""
+    if logged_s.size < 2:
+        raise InputError("card log: fewer than 2 lines inside the contour; there is nothing to analyse")
+    reach = 1.5 * max(period_s, float(np.median(np.diff(logged_s))))
+    lo, hi = float(logged_s[0]), float(logged_s[-1])
+    end = command.end_sample * command.sample_period_s
+    lo = min(lo, float(grid[0])) if lo - max(float(grid[0]), 0.0) <= reach else lo
+    hi = max(hi, float(grid[-1])) if end - hi <= reach else hi
+    return (grid >= lo) & (grid <= hi)
+
+
+def _identified_edges(edges: FloatArray, man: dict[str, Any], inputs: RunInputs, daq_path: Path) -> FloatArray:
+    """The DAQ's sync edges of this run's contour, once the DAQ file is shown to be of this run.
+
+    The program puts the run's identity on the sync line before its contour and prints it
+    (``YTGEN RUN n``, in card.log); a DAQ file whose identity differs is another run's and is
+    refused. A program compiled without it (an older one, or a lab's own templates) is aligned as
+    it is.
+    """
+    spec = man.get("sync", {}).get("identity")
+    if not spec:
+        return edges
+    found = decode_identity(edges, spec)
+    if found is None:
+        raise InputError(f"{daq_path}: its sync channel holds no run identity before the contour (the DAQ must record "
+                         "from before the platform reaches its first point); it cannot be shown to be of this run")
+    daq_id, rest = found
+    said = [int(m.split()[-1]) for m in inputs.log.messages
+            if m.startswith(spec["message"]) and m.split()[-1].isdigit()]
+    if not said:
+        inputs.warnings.append(f"card.log: no '{spec['message']}' line (lost on the line?); the DAQ file's identity "
+                               f"{daq_id} could not be compared with the run's")
+    elif daq_id not in said:
+        raise InputError(f"{daq_path}: is another run's DAQ file (its sync identity is {daq_id}; this run's card.log "
+                         f"says {said[-1]})")
+    return rest
 
 
 def _rms(a: FloatArray) -> list[float]:
@@ -304,7 +356,8 @@ def run_summary(res: RunAnalysis) -> dict[str, Any]:
         "log": {"lines": int(res.inputs.log.card_ticks.size), "corrupted": res.inputs.log.corrupted,
                 "failed_check": res.inputs.log.failed_check, "repeated": res.inputs.log.repeated,
                 "missing": res.inputs.log.missing, "checked": res.inputs.log.checked,
-                "inside_contour": int(res.actuators.time_s.size)},
+                "inside_contour": int(res.actuators.time_s.size), "coverage": round(res.coverage, 4),
+                "covered_s": [float(res.grid_s[0]), float(res.grid_s[-1])]},
         "card_clock": res.clock.to_dict(),
         "alignment": None if res.alignment is None else {
             "offset_s": res.alignment.offset_s, "scale": res.alignment.scale, "drift": res.alignment.drift,

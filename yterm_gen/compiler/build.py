@@ -34,12 +34,15 @@ from yterm_gen.compiler.logline import CHECK_FORMAT, manifest_entry, snapshot_na
 from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis, register_spans
 from yterm_gen.compiler.plan import (
     FIELDS,
+    IDENTITY,
     TIME_FORMAT,
     FitError,
     LogPlan,
     LogRequest,
     SyncPlan,
     field_format,
+    identity_seconds,
+    identity_statements,
     plan_logging,
     plan_sync,
     stream_line_chars,
@@ -410,6 +413,9 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
     manifest["contour"]["data"] = {"strategy": strategy}
+    # The run identity on the sync line (docs/analyze.md), unless a lab's own main.dmc leaves it out.
+    manifest["sync"]["identity"] = (dict(IDENTITY, seconds=identity_seconds())
+                                    if "{{run_identity}}" in templates["main.dmc"] else None)
     manifest["edges"] = {"lead_in_s": round(edges.lead_in_s, 6), "run_out_s": round(edges.run_out_s, 6),
                          "accel_m_s2": opts.edge_accel_m_s2}
     manifest["drive"] = drive
@@ -978,6 +984,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         **_contour_flag(profile),
         "log_start": log_start, "log_stop": log_stop, "log_setup": log_setup, "log_body": log_body,
         "log_wait": str(wait_ms), "log_samples": str(log.samples),
+        "run_identity": [Line(code, note) for code, note in identity_statements(sync.bit_sync)],
         "version": "0", "data_check": [], "feed_check": [], "feed_handler": [],
     })
     return values
@@ -1164,6 +1171,7 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
                     "check": (manifest_entry(log.fields, log.axes, profile) if log.strategy == "stream" else None),
                     "bytes_per_s": log.bytes_per_s, "reason": log.reason, "rejected": log.rejected},
         "sync": {"bit_run": sync.bit_run, "bit_sync": sync.bit_sync, "period_s": sync.period_s,
+
                  "latency_samples": 1,
                  "toggles": [{"segment": i, "sample": s, "state": st} for i, s, st in sync.toggles]},
         "cueing": traj.cueing,

@@ -20,6 +20,7 @@ segment clock.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -279,11 +280,62 @@ def plan_sync(boundaries: NDArray[np.int64], sample_period_s: float, period_s: f
     step = period_s / sample_period_s
     toggles = []
     state = 0
-    nxt = step
+    # The intervals between toggles are drawn from 0.5 to 1.5 periods by a fixed pseudo-random
+    # sequence: evenly spaced toggles match the DAQ's edges equally well one period off (a
+    # streamed run of fixed segments did exactly that), a sequence of unequal intervals at one
+    # offset only. The sequence is the same for every compile (a program is deterministic).
+    draws = _intervals()
+    nxt = step * next(draws)
     for i, b in enumerate(boundaries[1:-1].tolist(), start=1):
         if b >= nxt:
             state ^= 1
             toggles.append((i, int(b), state))
             while nxt <= b:
-                nxt += step
+                nxt += step * next(draws)
     return SyncPlan(bit_run, bit_sync, period_s, toggles)
+
+
+def _intervals() -> Iterator[float]:
+    """0.5 to 1.5, pseudo-random: a 31-bit linear congruential sequence (Park and Miller's
+    multiplier), written out so that it never changes with a library's version."""
+    x = 20240601
+    while True:
+        x = (48271 * x) % 2147483647
+        yield 0.5 + x / 2147483647
+
+
+#: The run identity the program puts on the sync line before the contour (docs/analyze.md):
+#: a mark, then 16 bits, least significant first, each a high pulse of ``zero_ms`` or
+#: ``one_ms`` after a low gap; the line then stays low for ``quiet_ms`` before the contour.
+IDENTITY = {"bits": 16, "mark_ms": 160, "gap_ms": 40, "zero_ms": 40, "one_ms": 80, "quiet_ms": 200,
+            "message": "YTGEN RUN"}
+
+
+def identity_seconds() -> float:
+    """The longest the identity takes [s] (every bit a one)."""
+    i = IDENTITY
+    return (i["mark_ms"] + i["bits"] * (i["gap_ms"] + i["one_ms"]) + i["gap_ms"] + i["quiet_ms"]) / 1000.0
+
+
+def identity_statements(bit_sync: int) -> list[tuple[str, str]]:
+    """The program lines that put the run identity on the sync line, as (code, comment).
+
+    The identity is the low 16 bits of the card's ``TIME`` as the run starts (``TIME`` counts from
+    the card's power-up, so two runs share it once in 65 536), printed for the run's record
+    (``YTGEN RUN n``) and sent on the sync line, where the DAQ records it. The remainder by
+    2^16 and the halvings are exact in the card's numbers (divisions by powers of two).
+    """
+    i = IDENTITY
+    b = bit_sync
+    return [
+        ("YIB=TIME;YID=YIB-(65536*@INT[YIB/65536])", "the run's identity: TIME modulo 2^16"),
+        (f'MG {{^13}}{{^10}}"{i["message"]}"," ",YID{{F5.0}}', ""),
+        (f"YIB=YID;YIK=0;SB {b};WT {i['mark_ms']};CB {b}", "the mark, then each bit"),
+        ("#YIDB", ""),
+        (f"WT {i['gap_ms']};YIQ=@INT[YIB/2];YIV=YIB-(2*YIQ);YIB=YIQ;SB {b};WT {i['zero_ms']}", ""),
+        ("JP #YIDZ,YIV=0", ""),
+        (f"WT {i['one_ms'] - i['zero_ms']}", ""),
+        ("#YIDZ", ""),
+        (f"CB {b};YIK=YIK+1;JP #YIDB,YIK<{i['bits']}", ""),
+        (f"WT {i['quiet_ms']}", ""),
+    ]

@@ -331,7 +331,8 @@ def expected_duration(manifest: dict[str, Any]) -> float:
     if manifest.get("kind") == "homing":
         return float(manifest["expected_s"])
     contour = manifest["contour"]["end_sample"] * manifest["card_profile"]["sample_period_s"]
-    return float(contour + 2.0 * manifest["moves"]["lead"]["time_s"] + 2.0 * manifest["park"]["landing_s"])
+    identity = float((manifest.get("sync", {}).get("identity") or {}).get("seconds", 0.0))
+    return float(contour + identity + 2.0 * manifest["moves"]["lead"]["time_s"] + 2.0 * manifest["park"]["landing_s"])
 
 
 #: TIME counts up to 2^31 - 1 and then rolls over (DMC-41x3 TIME: after about 24 days).
