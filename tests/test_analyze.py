@@ -314,9 +314,35 @@ def test_a_log_cut_short_is_analysed_over_what_it_covers(tm1_run, tmp_path: Path
     doc = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]
     full = float(tm1_run[3]["contour"]["end_sample"]) * tm1_run[3]["card_profile"]["sample_period_s"]
     assert 0.25 < doc["log"]["coverage"] < 0.5 and doc["log"]["covered_s"][1] < 0.5 * full
+    # The card did not say how the run ended (the log was cut): nothing is made up.
+    assert doc["ending"] is None
     # No sample past the last line: the kinematic head motion ends where the log ends.
     for path in (tmp_path / "rep" / "head_motion.csv", tmp_path / "rep" / "sensor_states.csv"):
         assert float(path.read_text().splitlines()[-1].split(",")[0]) <= doc["log"]["covered_s"][1] + 1e-6
+
+
+def test_a_faulted_run_says_where_it_ended(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # The card's watchdog fired mid-contour: its message carries the card's TIME, which the log's
+    # origin (YTGEN LOG) ties to the contour's clock.
+    run = _copy(tm1_run[0], tmp_path)
+    lines = (run / "card.log").read_text().splitlines()
+    origin = next(int(ln.split()[-1]) for ln in lines if ln.startswith("YTGEN LOG"))
+    logged = [i for i, ln in enumerate(lines) if ln.startswith("L ")]
+    cut = logged[int(0.5 * len(logged))]
+    last_tick = int(lines[cut - 1].split()[1])
+    lines = lines[:cut] + [f"YTGEN WATCHDOG  {origin + last_tick + 50:9d}", f"YTGEN PARKED  {origin + last_tick + 9000:9d}"]
+    (run / "card.log").write_text("\n".join(lines) + "\n")
+    rec = json.loads((run / "run.json").read_text())
+    (run / "run.json").write_text(json.dumps(rec | {"status": "fault: YTGEN WATCHDOG"}))
+    code, text = _analyze(str(run), "-o", str(tmp_path / "rep"))
+    assert code == 0, text
+    doc = json.loads((tmp_path / "rep" / "summary.json").read_text())["runs"][0]
+    ending = doc["ending"]
+    assert ending["message"] == "YTGEN WATCHDOG" and ending["fault"] and ending["card_time"] == origin + last_tick + 50
+    # The watchdog fired just after the last logged line, on the contour's clock.
+    assert abs(ending["contour_s"] - doc["log"]["covered_s"][1]) < 0.3
+    assert f"the run ended with YTGEN WATCHDOG at {ending['contour_s']:.2f} s of the" in text
+    assert "status 'fault: YTGEN WATCHDOG'" in text and "the analysis covers that span only" in text
 
 
 def test_a_daq_file_of_another_run_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -163,7 +164,11 @@ def test_compile_upload_verify_run_collect() -> None:
     text = bytes(c.unsolicited).decode("ascii")
     assert not model.errors
     rows = [ln.split() for ln in text.splitlines() if ln.startswith("L ")]
-    assert len(rows) > 50 and all(len(r) == 1 + 1 + 18 for r in rows)
+    assert len(rows) > 50 and all(len(r) == 1 + 1 + 18 + 1 for r in rows)
+    # Every line's check, as the card computed it, agrees with its values (compiler.logline).
+    from yterm_gen.compiler.logline import verify
+
+    assert all(verify(float(r[1]), [float(v) for v in r[2:-1]], float(r[-1])) for r in rows)
     errors = np.array([[float(v) for v in r[8:14]] for r in rows])
     assert np.abs(errors).max() < res.manifest["gains"]["error_limit_counts"]
     # The run bit was high for exactly the contour, and the sync bit toggled on the segment clock.
@@ -493,7 +498,7 @@ def test_the_host_refuses_an_unhomed_card(tmp_path) -> None:  # type: ignore[no-
 
 
 def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -> None:
-    from yterm_gen.analysis.align import align, sync_edges
+    from yterm_gen.analysis.align import align, decode_identity, sync_edges
     from yterm_gen.analysis.readers import read_lvm
     from yterm_gen.daq_config import default_daq_path, load_daq
     from yterm_gen.emulator.daq import daq_samples, lvm_text, run_truth
@@ -507,8 +512,13 @@ def test_alignment_of_the_emulated_daq_within_a_millisecond_with_clock_drift() -
     lvm = Path(__import__("tempfile").mkdtemp()) / "daq.lvm"
     lvm.write_text(lvm_text(t, volts, daq.rate_hz))
     table = read_lvm(lvm)
-    edges = sync_edges(table.time_s, table.channel("sync"))
     m = res.manifest
+    # The run's identity comes first on the sync line (as the card printed it), then the contour's toggles.
+    found = decode_identity(sync_edges(table.time_s, table.channel("sync")), m["sync"]["identity"])
+    assert found is not None
+    said = re.search(rb"YTGEN RUN\s+(\d+)", bytes(model.printed))
+    assert said and found[0] == int(said.group(1))
+    edges = found[1]
     # Toggles happen one interpreter turn after their boundary (the manifest's sync latency).
     card_t = ((np.array([tg["sample"] for tg in m["sync"]["toggles"]]) + m["sync"]["latency_samples"])
               * m["card_profile"]["sample_period_s"])

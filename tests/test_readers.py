@@ -168,8 +168,8 @@ def test_card_log_with_and_without_host_times(tmp_path: Path) -> None:
 
 
 def test_card_log_check_leaves_out_changed_repeated_and_counts_lost_lines(tmp_path: Path) -> None:
+    from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.compiler.logline import check_value, manifest_entry
-    from yterm_gen.card import load_card_profile, default_card_path
 
     profile = load_card_profile(default_card_path())
     check = manifest_entry(("pos", "torque"), ["A"], profile)

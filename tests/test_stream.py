@@ -183,6 +183,35 @@ def test_a_feeder_that_falls_behind_ends_in_the_controlled_stop(streamed: Any) -
     assert out["run"]["feed"]["records"] <= 41 and out["feed.csv"].count("\n") == out["run"]["feed"]["records"] + 1
 
 
+def test_a_card_reset_mid_feed_is_recognised_and_sent_nothing_more(streamed: Any) -> None:
+    """The card powers up again while records stream (RS-232 notices nothing): it refuses the next
+    records, and the host, before it would send the stop, sees the clock gone back and the homed
+    flag gone, says the card was reset and sends it nothing more."""
+    model, client = _homed("resetfeed")
+    fresh = build_model({"state": "power-up"})
+    swapped: list[float] = []
+
+    def reset(k: int) -> None:
+        if k == 40 and not swapped:
+            swapped.append(model.sample * model.dt)
+            client._io.model = fresh  # type: ignore[attr-defined]
+
+    def clock() -> float:
+        m = client._io.model  # type: ignore[attr-defined]
+        return m.sample * m.dt + (swapped[0] if swapped else 0.0)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = _write(streamed, Path(tmp))
+        upload(client, streamed.files["tm1.dmc"].decode("ascii"), park=streamed.manifest["park"])
+        out = run_program(client, folder / "tm1.manifest.json", confirm=lambda: True, clock=clock, feed_stall=reset)
+    assert swapped and out["status"] == "card reset", out["run"]
+    assert "reset or powered up again" in out["run"]["stop"][0] and "home it" in out["run"]["stop"][1]
+    # Records and clock readings reached the reset card; no stop, no motion, no program.
+    assert not fresh.threads and "YSTN" not in fresh.variables
+    assert all(not ax.servo_on and not ax.profiling for ax in fresh.axes.values())
+    assert out["run"]["feed"]["records"] == 40
+
+
 def test_a_cut_line_mid_feed_is_caught_by_the_card_watchdog(streamed: Any) -> None:
     model, client = _homed("cut")
     with tempfile.TemporaryDirectory() as tmp:

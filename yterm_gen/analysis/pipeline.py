@@ -201,6 +201,8 @@ class RunAnalysis:
     unit: str = ""
     #: Share of the motion's samples the log covers (1 for a complete run).
     coverage: float = 1.0
+    #: How the card said the run ended (:func:`run_ending`), None if it did not say.
+    ending: dict[str, Any] | None = None
 
 
 def _grid(reference: dict[str, FloatArray] | None, command: Command) -> FloatArray:
@@ -241,6 +243,11 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
     step("actuators and poses")
     act = analyze_actuators(inputs.log, clock, command, platform, axes)
     grid = _grid(inputs.reference, command)
+    ending = run_ending(inputs.log.messages, clock, command)
+    if ending is not None and ending["fault"]:
+        where = (f" at {ending['contour_s']:.2f} s of the {command.end_sample * dt:.2f} s contour"
+                 if ending.get("contour_s") is not None else "")
+        inputs.warnings.append(f"the run ended with {ending['message']}{where}")
     # Only what was logged is analysed: a run that ended early, or a log cut short, covers part
     # of the contour (a head motion beyond the last line would be the command's, not the run's).
     covered = _covered(act.time_s, grid, command, float(man["logging"].get("period_s") or 0.0))
@@ -291,7 +298,30 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
             scores[name] = {ch: channel_scores(s_ref[:, k], s[:, k], gdt, margins[0] if k < 3 else margins[1])
                             for k, ch in enumerate(CHANNELS)}
     return RunAnalysis(inputs, clock, act, grid, commanded, kin, imu, fit, s_ref, states, scores, margins, unit,
-                       float(covered.mean()))
+                       float(covered.mean()), ending)
+
+
+def run_ending(messages: list[str], clock: ClockFit, command: Command) -> dict[str, Any] | None:
+    """How the card says the run ended: its first fault message (or, without one, how its stop
+    ended), with the card's time and, where the log's origin (``YTGEN LOG``) ties it to the log's
+    clock, the contour time [s]. None when the card said neither (a log cut short)."""
+    from yterm_gen.link.run import FAULT_MESSAGES, STOP_MESSAGES
+
+    origin = next((float(m.split()[-1]) for m in messages if m.startswith("YTGEN LOG ")
+                   and m.split()[-1].lstrip("-").isdigit()), None)
+    found = next(((m, True) for m in messages if any(m.startswith(f) for f in FAULT_MESSAGES)), None)
+    if found is None:
+        found = next(((m, False) for m in messages if any(m.startswith(f) for f in STOP_MESSAGES)), None)
+    if found is None:
+        return None
+    text, fault = found
+    name = next(f for f in (*FAULT_MESSAGES, *STOP_MESSAGES) if text.startswith(f))
+    out: dict[str, Any] = {"message": name, "fault": fault, "line": text, "card_time": None, "contour_s": None}
+    last = text.split()[-1]
+    if origin is not None and last.isdigit() and text != name:
+        out["card_time"] = float(last)
+        out["contour_s"] = float(clock.samples(np.array([float(last) - origin]))[0] * command.sample_period_s)
+    return out
 
 
 def _covered(logged_s: FloatArray, grid: FloatArray, command: Command, period_s: float) -> NDArray[np.bool_]:
@@ -359,6 +389,7 @@ def run_summary(res: RunAnalysis) -> dict[str, Any]:
                 "inside_contour": int(res.actuators.time_s.size), "coverage": round(res.coverage, 4),
                 "covered_s": [float(res.grid_s[0]), float(res.grid_s[-1])]},
         "card_clock": res.clock.to_dict(),
+        "ending": res.ending,
         "alignment": None if res.alignment is None else {
             "offset_s": res.alignment.offset_s, "scale": res.alignment.scale, "drift": res.alignment.drift,
             "matched": res.alignment.matched, "missing": res.alignment.missing, "extra": res.alignment.extra,

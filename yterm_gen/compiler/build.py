@@ -30,7 +30,13 @@ from yterm_gen.compiler.assemble import (
 from yterm_gen.compiler.edges import Edges, rest_at_edges
 from yterm_gen.compiler.gains import Gains, load_gains
 from yterm_gen.compiler.interp import pchip
-from yterm_gen.compiler.logline import CHECK_FORMAT, manifest_entry, snapshot_name, snapshot_statements
+from yterm_gen.compiler.logline import (
+    CHECK_FORMAT,
+    LOG_START_MESSAGE,
+    manifest_entry,
+    snapshot_name,
+    snapshot_statements,
+)
 from yterm_gen.compiler.park import park_counts, park_manifest, park_values, per_axis, register_spans
 from yterm_gen.compiler.plan import (
     FIELDS,
@@ -801,7 +807,7 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
         ]
         values["feed_check"] = [Line("JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)",
                                      "the contour has played every record the host sent: the feed fell behind")]
-        values["feed_handler"] = [Line("#YFLATE"), Line('MG {^13}{^10}"YTGEN FEED LATE"'), Line("HX 0"),
+        values["feed_handler"] = [Line("#YFLATE"), Line('MG {^13}{^10}"YTGEN FEED LATE"," ",TIME{F10.0}'), Line("HX 0"),
                                   Line("XQ #YSTOP,0"), Line("EN")]
     lines = _assemble(templates, values, log, opts)
     text0 = card_text(lines)
@@ -942,7 +948,7 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
             stmts.append("MG " + ",".join(f'" ",{name}{_fmt(fmt)}' for name, fmt in chunk) + ("" if last else "{N}"))
         log_body = [*snap, *(Line(s) for s in stmts)]
         log_start = [Line("YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread; its time column counts "
-                          "servo samples from here")]
+                          "servo samples from here"), Line(LOG_START_MESSAGE, "the log's origin on the card's clock")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
     elif log.strategy == "arrays":
         dims = [f"DM {nm}[{log.samples}]" for nm in log.arrays]
@@ -950,7 +956,8 @@ def _template_values(name: str, platform: Platform, profile: CardProfile, gains:
         sources = ["TIME-YT0"] + [f"_{FIELDS[f][0]}{a}" for f in log.fields for a in log.axes]
         log_body = pack([f"{nm}[YN]={src}" for nm, src in zip(log.arrays, sources, strict=True)],
                         profile["program.line_chars"])
-        log_start = [Line("YN=0;YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread")]
+        log_start = [Line("YN=0;YT0=TIME;YRUN=1;XQ #LOG,1", "start the logging thread"),
+                     Line(LOG_START_MESSAGE, "the log's origin on the card's clock")]
         log_stop = [Line("YRUN=0", "the logging thread ends at its next turn")]
     elif log.strategy == "record":
         # Deallocate every recorder array any leg's program may have left (an identification runs

@@ -30,6 +30,9 @@ from typing import Any
 
 from yterm_gen.card import CardProfile
 
+#: Printed as the log starts: its origin ``YT0`` on the card's clock, to which the card's messages
+#: (faults and stops end with ``TIME``) are referred.
+LOG_START_MESSAGE = 'MG {^13}{^10}"YTGEN LOG"," ",YT0{F10.0}'
 #: Modulus of the time's term of the check (2^14: its product with the quotient stays below 2^31).
 TIME_MODULUS = 16384
 #: ``{Fn.m}`` of the check value: the sum of the weighted values stays well inside 10 digits.

@@ -29,7 +29,7 @@ from typing import Any
 
 from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
-from yterm_gen.link.client import CardClient
+from yterm_gen.link.client import CardClient, CardCommandError
 from yterm_gen.link.journal import JournalError, run_json
 from yterm_gen.link.upload import away_from_park, program_lines, verify
 
@@ -114,6 +114,39 @@ def _card_clock(client: CardClient, last: float) -> float:
         raise CardReset(f"the card's clock went back from {last:.0f} to {now:.0f} ticks during the run: the card "
                         "was reset or powered up again behind the link")
     return now
+
+
+def _reset_reason(client: CardClient, manifest: dict[str, Any], last: float) -> str | None:
+    """Why the card looks reset (its clock went back, or its homed flag is gone), or None.
+
+    Asked when a fault cut a run short (a feed the card stopped taking, a link error): a card that
+    powered up again refuses contour records like a card that stopped, and a stop sent to it would
+    be commands to a card that holds no program.
+    """
+    try:
+        _card_clock(client, last)
+    except CardReset as exc:
+        return str(exc)
+    except YtgenError:
+        return None  # the link itself failed: the stop is tried all the same
+    park = manifest.get("park") or {}
+    if manifest.get("kind") == "homing" or "flag" not in park:
+        return None
+    try:
+        flag = client.query_number(f"MG {park['flag']}")
+    except CardCommandError:
+        return f"the card no longer knows its homed flag {park['flag']}: it was reset or powered up again behind the link"
+    except YtgenError:
+        return None
+    if round(flag) != park["home_key"]:
+        return (f"the card's homed flag {park['flag']} reads {flag:g}, not {park['home_key']}: it was reset or powered "
+                "up again behind the link")
+    return None
+
+
+#: What the run record says of the legs after a reset (nothing more is sent to the card).
+RESET_STOP = ("nothing more was sent to the card; the legs rest wherever its power-up left them (motors off, "
+              "back-driven onto their stops): home it before anything else")
 
 
 class FeedLate(RunError):
@@ -339,8 +372,8 @@ def expected_duration(manifest: dict[str, Any]) -> float:
 TIME_MAX = 2**31 - 1
 
 
-def check_clock(client: CardClient, manifest: dict[str, Any]) -> None:
-    """Refuse a run that could see the card's ``TIME`` roll over.
+def check_clock(client: CardClient, manifest: dict[str, Any]) -> float:
+    """Refuse a run that could see the card's ``TIME`` roll over; returns ``TIME``.
 
     The log's time (``TIME-YT0``) and a streamed contour's feed check (``TIME-YC0``) assume that
     TIME does not roll over during the run; a card powered for about 24 days would. The margin is
@@ -354,6 +387,7 @@ def check_clock(client: CardClient, manifest: dict[str, Any]) -> None:
         days = (TIME_MAX - now) / ticks_per_s / 86400.0
         raise RunError(f"the card's clock (TIME {now:.0f}) rolls over in {days:.2f} days, within this run's margin; "
                        "power-cycle the card (then home it) before running; nothing moved")
+    return now
 
 
 def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
@@ -426,7 +460,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         from yterm_gen.link.feed import records_from_manifest
 
         records = records_from_manifest(manifest, manifest_path.parent)
-    check_clock(client, manifest)
+    card_time = check_clock(client, manifest)
     if not homing:
         check_homed(client, manifest)
     if not confirm():
@@ -449,7 +483,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     client.on_unsolicited = capture.feed
     deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
     heartbeat = f"YHB={facts['heartbeat']}"
-    beats, card_time = 0, -1.0
+    beats = 0
     end_message = facts["end_message"]
     t_start = clock()
     status = "running"
@@ -517,14 +551,18 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             # to it (its registers mean nothing until it is homed), and the run says so.
             record["errors"].append(str(exc))
             status = "card reset"
-            record["stop"] = [str(exc), ("nothing more was sent to the card; the legs rest wherever its power-up "
-                                         "left them (motors off, back-driven onto their stops): home it before "
-                                         "anything else")]
+            record["stop"] = [str(exc), RESET_STOP]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
-            status = "fault: feed late"
-            record["stop"] = host_stop(client, manifest, capture, record, clock)
+            reset = _reset_reason(client, manifest, card_time)
+            if reset:
+                record["errors"].append(reset)
+                status = "card reset"
+                record["stop"] = [reset, RESET_STOP]
+            else:
+                status = "fault: feed late"
+                record["stop"] = host_stop(client, manifest, capture, record, clock)
         except KeyboardInterrupt as exc:
             record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
             status = "interrupted"
@@ -535,8 +573,14 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["stop"] = host_stop(client, manifest, capture, record, clock)
         except YtgenError as exc:
             record["errors"].append(str(exc))
-            status = "link error"
-            record["stop"] = host_stop(client, manifest, capture, record, clock)
+            reset = _reset_reason(client, manifest, card_time)
+            if reset:
+                record["errors"].append(reset)
+                status = "card reset"
+                record["stop"] = [reset, RESET_STOP]
+            else:
+                status = "link error"
+                record["stop"] = host_stop(client, manifest, capture, record, clock)
     finally:
         client.on_unsolicited = None
     if feed is None and feeders:
