@@ -330,7 +330,7 @@ def test_a_faulted_run_says_where_it_ended(tm1_run, tmp_path: Path) -> None:  # 
     logged = [i for i, ln in enumerate(lines) if ln.startswith("L ")]
     cut = logged[int(0.5 * len(logged))]
     last_tick = int(lines[cut - 1].split()[1])
-    lines = lines[:cut] + [f"YTGEN WATCHDOG  {origin + last_tick + 50:9d}", f"YTGEN PARKED  {origin + last_tick + 9000:9d}"]
+    lines = [*lines[:cut], f"YTGEN WATCHDOG  {origin + last_tick + 50:9d}", f"YTGEN PARKED  {origin + last_tick + 9000:9d}"]
     (run / "card.log").write_text("\n".join(lines) + "\n")
     rec = json.loads((run / "run.json").read_text())
     (run / "run.json").write_text(json.dumps(rec | {"status": "fault: YTGEN WATCHDOG"}))

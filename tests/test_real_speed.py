@@ -187,3 +187,109 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
     assert "the log covers" in done.stderr
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())["runs"][0]
     assert 0.0 < summary["log"]["coverage"] < 0.6
+
+
+class CorruptingProxy:
+    """A TCP hop between host and card (a device server with a bad cable) that damages the card's
+    log lines on the way to the host: one digit changed in every 20th line, one line sent twice,
+    three bytes dropped from another. Everything else passes as it comes."""
+
+    def __init__(self, card_port: str) -> None:
+        import socket
+        import threading
+
+        host, port = card_port.removeprefix("socket://").rsplit(":", 1)
+        self.card = (host, int(port))
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
+        self.changed = self.repeated = self.dropped = 0
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        import contextlib
+        import socket
+        import threading
+
+        host, _ = self.server.accept()
+        self.server.close()  # one host, as a device server takes
+        card = socket.create_connection(self.card)
+
+        def up() -> None:
+            with contextlib.suppress(OSError):
+                while data := host.recv(4096):
+                    card.sendall(data)
+                card.shutdown(socket.SHUT_RDWR)
+
+        threading.Thread(target=up, daemon=True).start()
+        line, at_start, count = b"", True, 0
+        while data := card.recv(4096):
+            out = b""
+            for byte in data:
+                ch = bytes([byte & 0x7F])  # the program's CW 1 sets the top bit of what threads print
+                if len(line) == 1 and ch != b" ":  # not a log line after all
+                    out, line = out + line, b""
+                if line or (at_start and ch == b"L"):
+                    line += bytes([byte])
+                    if ch == b"\r":  # a log line ends CR LF: the LF passes as it comes
+                        count += 1
+                        out += self._damage(line, count)
+                        line = b""
+                else:
+                    out += bytes([byte])
+                at_start = ch in (b"\n", b"\r", b":")
+            host.sendall(out)
+        with contextlib.suppress(OSError):
+            host.shutdown(socket.SHUT_RDWR)  # wakes the other direction's recv, which close alone does not
+        host.close()
+        card.close()
+
+    def _damage(self, line: bytes, k: int) -> bytes:
+        # Only the log line's own bytes (top bit set, CW 1) are touched: a reply ':' the card sent
+        # in between (top bit clear) passes once and as it is.
+        def digit(b: int) -> bool:
+            return bool(b & 0x80) and chr(b & 0x7F).isdigit()
+
+        raw = bytearray(line)
+        if k % 20 == 7:
+            runs = [j for j in range(12, len(raw) - 7) if all(digit(b) for b in raw[j:j + 7])]
+            j = runs[0] + 4  # a digit inside the first position
+            raw[j] = 0x80 | (ord("0") + ((raw[j] & 0x7F) - ord("0") + 5) % 10)
+            self.changed += 1
+            return bytes(raw)
+        if k == 30:
+            self.repeated += 1
+            own = bytes(b for b in raw if b & 0x80)
+            return bytes(raw) + bytes([0x8A]) + own
+        if k == 45:
+            self.dropped += 1
+            j = next(j for j in range(20, len(raw) - 3) if all(digit(b) for b in raw[j:j + 3]))
+            return bytes(raw[:j] + raw[j + 3:])
+        return bytes(raw)
+
+
+def test_a_corrupting_line_to_the_host_is_caught_by_the_cards_check(tmp_path: Path) -> None:
+    """Log lines damaged between card and host (changed digits that still read as numbers, a
+    repeat, lost bytes) are left out and counted by analyze, and the figures are the run's, not
+    the damage's (before the check: 247.9 mm of following error from one changed digit)."""
+    build = tmp_path / "build"
+    _ok("compile", "--homing", "-o", str(build))
+    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0")
+    try:
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
+        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
+        proxy = CorruptingProxy(emu.port)
+        _ok("run", str(build / "tm1.manifest.json"), "--port", proxy.port, "-o", str(tmp_path / "run"), "--yes")
+    finally:
+        emu.stop()
+    assert proxy.changed >= 4 and proxy.repeated == 1 and proxy.dropped == 1
+    done = _ok("analyze", str(tmp_path / "run"), "-o", str(tmp_path / "report"))
+    run = json.loads((tmp_path / "report" / "summary.json").read_text())["runs"][0]
+    log = run["log"]
+    assert log["checked"] and log["repeated"] == 1, log
+    assert log["failed_check"] >= proxy.changed and log["corrupted"] >= proxy.changed + 1, log
+    assert "failing the card's check" in done.stderr and "received twice" in done.stderr
+    worst = max(leg["max_abs"] for leg in run["following_error_m"].values())
+    assert worst < 2e-3, run["following_error_m"]
