@@ -293,3 +293,43 @@ def test_a_corrupting_line_to_the_host_is_caught_by_the_cards_check(tmp_path: Pa
     assert "failing the card's check" in done.stderr and "received twice" in done.stderr
     worst = max(leg["max_abs"] for leg in run["following_error_m"].values())
     assert worst < 2e-3, run["following_error_m"]
+
+
+def test_a_card_reset_behind_a_live_link_is_recognised(tmp_path: Path) -> None:
+    """The card powers up again mid-contour (SIGHUP to the emulator), its TCP link carrying on as
+    a device server's would: ytgen run says the card was reset within seconds, sends it nothing
+    that moves anything, and keeps the run folder."""
+    import signal
+    import time
+
+    build = tmp_path / "build"
+    _ok("compile", "--homing", "-o", str(build))
+    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0")
+    run = tmp_path / "run"
+    try:
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
+        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
+        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
+                                 "--port", emu.port, "-o", str(run), "--yes"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        log = run / "card.log"
+        end = time.monotonic() + 60
+        while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < 20):
+            time.sleep(0.1)
+        emu.proc.send_signal(signal.SIGHUP)
+        t_reset = time.monotonic()
+        _, err = host.communicate(timeout=60)
+        took = time.monotonic() - t_reset
+    finally:
+        told = emu.stop()
+    assert host.returncode != 0 and "Traceback" not in err, err
+    record = json.loads((run / "run.json").read_text())
+    assert record["status"] == "card reset", record
+    assert "reset or powered up again" in err and "home it" in err
+    assert took < 10.0  # about a second of heartbeats, then the clock reading
+    after = told.split("power-cycled (SIGHUP)", 1)[1]
+    # Nothing reached the fresh card that starts, moves or turns on anything.
+    for word in ("thread", "servo on", "download", "XQ"):
+        assert word not in after, after

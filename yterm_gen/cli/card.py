@@ -47,7 +47,8 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
                 daq_out: Path | None, platform_path: Path | None, card_path: Path | None,
                 servo_path: Path | None, load_kind: str, passenger: str, baud: int | None) -> None:
     """Emulate the SMC-2000 (the bundled card profile and platform, or --card and --platform)
-    until Ctrl-C or SIGTERM.
+    until Ctrl-C or SIGTERM. SIGHUP power-cycles the emulated card behind the link, as a card
+    reset would: the connection stays, the card starts again from power-up.
 
     With --daq-out, the card records its ground truth at every servo sample; on exit it writes
     DIR/truth.csv (true leg positions, poses, IMU motion) and DIR/daq.lvm (what the lab's DAQ
@@ -104,14 +105,24 @@ def emulate_cmd(use_pty: bool, tcp: str | None, speed: float, no_servo: bool, st
     def stop(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt
 
+    def power_cycle(_signum: int, _frame: object) -> None:
+        # The card resets behind the link (a brown-out, its reset button): RS-232 or the device
+        # server's connection carries on, the card starts again from power-up.
+        fresh = build_model({**options, "state": "power-up"})
+        fresh.on_event = model.on_event
+        fresh.truth_every = model.truth_every
+        transport.model = fresh
+        fresh.event("power-cycled (SIGHUP): program, variables and registers gone, motors off, legs on their stops")
+
     # SIGINT too: a shell script starts a background job with SIGINT ignored, and the README's
     # `kill -INT %1` must still stop it.
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGHUP, power_cycle)
     with contextlib.suppress(KeyboardInterrupt):
         transport.serve()
     if daq_out is not None:
-        _write_daq_out(model, daq_out, platform_path)
+        _write_daq_out(transport.model, daq_out, platform_path)
 
 
 def _write_daq_out(model: Any, folder: Path, platform_path: Path | None) -> None:
