@@ -355,3 +355,31 @@ def test_a_feed_cut_short_by_a_signal_keeps_what_it_fed(streamed: Any) -> None:
     assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGTERM", out["run"]
     assert out["run"]["feed"]["records"] == 30 and out["feed.csv"].count("\n") == 31
     assert "PARKED" in " ".join(out["run"]["stop"]) and _parked(model)
+
+
+@pytest.mark.slow
+def test_an_emulator_faster_than_the_card_is_said_and_its_watchdog_fed(tmp_path: Path) -> None:
+    """ytgen emulate --speed 10: the card's watchdog counts card seconds, so the host's heartbeats
+    follow the card's clock (at host seconds the watchdog would fire during the lift); the run
+    says that the feed's margins, in host seconds, do not hold at that speed."""
+    build = tmp_path / "build"
+    assert _process("compile", "--homing", "-o", str(build))[0] == 0
+    assert _process("compile", str(TM1), "--data", "stream", "-o", str(build))[0] == 0
+    emu = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--speed", "10"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = (emu.stdout.readline() if emu.stdout else "").strip()
+        assert _process("upload", str(build / "home.dmc"), "--port", port)[0] == 0
+        code, text = _process("run", str(build / "home.manifest.json"), "--port", port, "-o", str(tmp_path / "h"),
+                              "--yes")
+        assert code == 0, text
+        assert _process("upload", str(build / "tm1.dmc"), "--port", port)[0] == 0
+        _, text = _process("run", str(build / "tm1.manifest.json"), "--port", port, "-o", str(tmp_path / "r"),
+                           "--yes")
+    finally:
+        emu.terminate()
+        _, told = emu.communicate(timeout=30)
+    record = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert 5.0 < record["card_seconds_per_host_second"] < 11.0, record
+    assert "of its seconds per host second" in text and "stream at the card's real speed" in text
+    assert "WATCHDOG" not in told  # fed at the card's pace through the lift

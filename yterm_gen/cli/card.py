@@ -248,6 +248,8 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                     journal.write("arrays.csv", result["arrays.csv"].encode("ascii"))
                 journal.write_record(result["run"])
     click.echo(f"{doc['name']}: {result['status']}, {result['run']['log_lines']} log lines -> {output}")
+    for warning in result["run"].get("warnings", []):
+        click.echo(f"warning: {warning}", err=True)
     if result["status"] != "done":
         stop = "; ".join(result["run"].get("stop", [])) or "no stop was needed"
         raise YtgenError(f"the run did not complete ({result['status']}): {stop}")

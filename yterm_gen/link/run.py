@@ -29,6 +29,7 @@ from typing import Any
 
 from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
+from yterm_gen.link.cardclock import CardClock, CardReset
 from yterm_gen.link.client import CardClient, CardCommandError
 from yterm_gen.link.journal import JournalError, run_json
 from yterm_gen.link.upload import away_from_park, program_lines, verify
@@ -98,25 +99,11 @@ class RunError(YtgenError):
     """The run did not complete (fault, timeout, interruption); the card was stopped."""
 
 
-class CardReset(RunError):
-    """The card's clock went back during the run: it powered up again (a reset behind the link)."""
-
-
 #: Heartbeats between two readings of the card's clock (about one a second).
 CLOCK_CHECK_BEATS = 5
 
 
-def _card_clock(client: CardClient, last: float) -> float:
-    """The card's ``TIME``; raises :class:`CardReset` when it went back (a reset card starts again
-    from 0, its program and variables gone)."""
-    now = client.query_number("MG TIME")
-    if now < last:
-        raise CardReset(f"the card's clock went back from {last:.0f} to {now:.0f} ticks during the run: the card "
-                        "was reset or powered up again behind the link")
-    return now
-
-
-def _reset_reason(client: CardClient, manifest: dict[str, Any], last: float) -> str | None:
+def _reset_reason(client: CardClient, manifest: dict[str, Any], card_clock: CardClock) -> str | None:
     """Why the card looks reset (its clock went back, or its homed flag is gone), or None.
 
     Asked when a fault cut a run short (a feed the card stopped taking, a link error): a card that
@@ -124,7 +111,7 @@ def _reset_reason(client: CardClient, manifest: dict[str, Any], last: float) -> 
     be commands to a card that holds no program.
     """
     try:
-        _card_clock(client, last)
+        card_clock.read()
     except CardReset as exc:
         return str(exc)
     except YtgenError:
@@ -372,8 +359,9 @@ def expected_duration(manifest: dict[str, Any]) -> float:
 TIME_MAX = 2**31 - 1
 
 
-def check_clock(client: CardClient, manifest: dict[str, Any]) -> float:
-    """Refuse a run that could see the card's ``TIME`` roll over; returns ``TIME``.
+def check_clock(client: CardClient, manifest: dict[str, Any], card_clock: CardClock | None = None) -> float:
+    """Refuse a run that could see the card's ``TIME`` roll over; returns ``TIME`` (read through
+    ``card_clock`` when given, its first reading).
 
     The log's time (``TIME-YT0``) and a streamed contour's feed check (``TIME-YC0``) assume that
     TIME does not roll over during the run; a card powered for about 24 days would. The margin is
@@ -381,7 +369,7 @@ def check_clock(client: CardClient, manifest: dict[str, Any]) -> float:
     """
     profile = manifest["card_profile"]
     ticks_per_s = profile.get("time_ticks_per_sample", 1.0) / profile["sample_period_s"]
-    now = client.query_number("MG TIME")
+    now = client.query_number("MG TIME") if card_clock is None else card_clock.read()
     needed = (2.0 * expected_duration(manifest) + 3600.0) * ticks_per_s
     if now + needed > TIME_MAX:
         days = (TIME_MAX - now) / ticks_per_s / 86400.0
@@ -460,7 +448,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         from yterm_gen.link.feed import records_from_manifest
 
         records = records_from_manifest(manifest, manifest_path.parent)
-    card_time = check_clock(client, manifest)
+    profile = manifest["card_profile"]
+    card_clock = CardClock(client, profile.get("time_ticks_per_sample", 1.0) / profile["sample_period_s"], clock)
+    check_clock(client, manifest, card_clock)
     if not homing:
         check_homed(client, manifest)
     if not confirm():
@@ -534,16 +524,25 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     record["stop"] = host_stop(client, manifest, capture, record, clock)
                     break
                 if records is not None and feed is None and "YTGEN FEED" in joined:
+                    card_clock.read()  # the card's rate over the lift and the lead-in
+                    record["card_seconds_per_host_second"] = round(card_clock.ratio, 4)
+                    if abs(card_clock.ratio - 1.0) > 0.02:
+                        record.setdefault("warnings", []).append(
+                            f"the card runs {card_clock.ratio:.3g} of its seconds per host second (an emulator's "
+                            "--speed): the feed's margins are measured in host seconds and do not hold at that "
+                            "speed; stream at the card's real speed")
                     feed = _feed(client, records, heartbeat, capture, clock, feed_stall, feeders,
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
                     beat = clock()
                     continue
-                if clock() - beat >= HEARTBEAT_S:
+                # Heartbeats in card seconds: the watchdog counts the card's time (an emulator at
+                # --speed 10 runs ten of them per host second).
+                if clock() - beat >= card_clock.host_seconds(HEARTBEAT_S):
                     client.send(heartbeat)
                     beat = clock()
                     beats += 1
                     if beats % CLOCK_CHECK_BEATS == 0:
-                        card_time = _card_clock(client, card_time)
+                        card_clock.read()
                 if progress is not None:
                     progress(clock() - t_start, expected)
         except CardReset as exc:
@@ -555,7 +554,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
-            reset = _reset_reason(client, manifest, card_time)
+            reset = _reset_reason(client, manifest, card_clock)
             if reset:
                 record["errors"].append(reset)
                 status = "card reset"
@@ -573,7 +572,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["stop"] = host_stop(client, manifest, capture, record, clock)
         except YtgenError as exc:
             record["errors"].append(str(exc))
-            reset = _reset_reason(client, manifest, card_time)
+            reset = _reset_reason(client, manifest, card_clock)
             if reset:
                 record["errors"].append(reset)
                 status = "card reset"
@@ -637,7 +636,12 @@ def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture,
           progress: Callable[[float], None] | None) -> Any:
     """Feed a streamed contour; a late record raises :class:`FeedLate` (the caller takes the one
     stop). The feeder goes into ``feeders`` first, so that what it fed is kept however the feed
-    ends (a signal, a link error)."""
+    ends (a signal, a link error).
+
+    The feeder's margins are in host seconds, which are the card's at its real speed (a real
+    card runs at the host's rate to its crystal's ppm); the run record says when the card runs at
+    another rate (an emulator's --speed). A character takes 10 bits at the port's baud rate.
+    """
     from yterm_gen.link.feed import Feeder, FeedError
 
     seen = len(capture.lines)
