@@ -43,6 +43,22 @@ def _ok(*args: str) -> subprocess.CompletedProcess[str]:
     return done
 
 
+def _homed_with_tm1(tmp_path: Path) -> tuple[Path, Emulator]:
+    """tm1 and the homing program compiled, an emulator at the card's speed homed, tm1 uploaded."""
+    build = tmp_path / "build"
+    _ok("compile", "--homing", "-o", str(build))
+    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0")
+    try:
+        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
+        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
+        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
+    except BaseException:
+        emu.stop()
+        raise
+    return build, emu
+
+
 def test_identification_of_two_legs_in_a_row_at_real_speed(tmp_path: Path) -> None:
     """docs/tune.md step by step: home, then leg 1 and leg 2 uploaded and run one after the other on
     the same card, each excitation's arrays read back at 19 200 baud, then ytgen identify."""
@@ -153,15 +169,9 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
     the manifest, every line the card sent up to the kill, and a record that says it was running."""
     import time
 
-    build = tmp_path / "build"
-    _ok("compile", "--homing", "-o", str(build))
-    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
-    emu = Emulator("--tcp", "127.0.0.1:0")
+    build, emu = _homed_with_tm1(tmp_path)
     run = tmp_path / "run"
     try:
-        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
-        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
-        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
         host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
                                  "--port", emu.port, "-o", str(run), "--yes"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -272,14 +282,8 @@ def test_a_corrupting_line_to_the_host_is_caught_by_the_cards_check(tmp_path: Pa
     """Log lines damaged between card and host (changed digits that still read as numbers, a
     repeat, lost bytes) are left out and counted by analyze, and the figures are the run's, not
     the damage's (before the check: 247.9 mm of following error from one changed digit)."""
-    build = tmp_path / "build"
-    _ok("compile", "--homing", "-o", str(build))
-    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
-    emu = Emulator("--tcp", "127.0.0.1:0")
+    build, emu = _homed_with_tm1(tmp_path)
     try:
-        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
-        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
-        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
         proxy = CorruptingProxy(emu.port)
         _ok("run", str(build / "tm1.manifest.json"), "--port", proxy.port, "-o", str(tmp_path / "run"), "--yes")
     finally:
@@ -302,15 +306,9 @@ def test_a_card_reset_behind_a_live_link_is_recognised(tmp_path: Path) -> None:
     import signal
     import time
 
-    build = tmp_path / "build"
-    _ok("compile", "--homing", "-o", str(build))
-    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
-    emu = Emulator("--tcp", "127.0.0.1:0")
+    build, emu = _homed_with_tm1(tmp_path)
     run = tmp_path / "run"
     try:
-        _ok("upload", str(build / "home.dmc"), "--port", emu.port)
-        _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
-        _ok("upload", str(build / "tm1.dmc"), "--port", emu.port)
         host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
                                  "--port", emu.port, "-o", str(run), "--yes"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -136,6 +136,19 @@ RESET_STOP = ("nothing more was sent to the card; the legs rest wherever its pow
               "back-driven onto their stops): home it before anything else")
 
 
+def _stop_unless_reset(client: CardClient, manifest: dict[str, Any], capture: LogCapture, record: dict[str, Any],
+                       clock: Callable[[], float], card_clock: CardClock, status: str) -> str:
+    """The host's stop after a fault that cut the run short, unless the card was reset (then
+    nothing is sent to it); returns the run's status."""
+    reset = _reset_reason(client, manifest, card_clock)
+    if reset:
+        record["errors"].append(reset)
+        record["stop"] = [reset, RESET_STOP]
+        return "card reset"
+    record["stop"] = host_stop(client, manifest, capture, record, clock)
+    return status
+
+
 class FeedLate(RunError):
     """A streamed contour's feed fell behind the card (``result``: what the feed measured)."""
 
@@ -554,14 +567,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
-            reset = _reset_reason(client, manifest, card_clock)
-            if reset:
-                record["errors"].append(reset)
-                status = "card reset"
-                record["stop"] = [reset, RESET_STOP]
-            else:
-                status = "fault: feed late"
-                record["stop"] = host_stop(client, manifest, capture, record, clock)
+            status = _stop_unless_reset(client, manifest, capture, record, clock, card_clock, "fault: feed late")
         except KeyboardInterrupt as exc:
             record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
             status = "interrupted"
@@ -572,14 +578,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["stop"] = host_stop(client, manifest, capture, record, clock)
         except YtgenError as exc:
             record["errors"].append(str(exc))
-            reset = _reset_reason(client, manifest, card_clock)
-            if reset:
-                record["errors"].append(reset)
-                status = "card reset"
-                record["stop"] = [reset, RESET_STOP]
-            else:
-                status = "link error"
-                record["stop"] = host_stop(client, manifest, capture, record, clock)
+            status = _stop_unless_reset(client, manifest, capture, record, clock, card_clock, "link error")
     finally:
         client.on_unsolicited = None
     if feed is None and feeders:
