@@ -43,9 +43,11 @@ from yterm_gen.resources import default_platform_path
                    "(default: the parameter file's gain).")
 @click.option("--segment-ms", type=click.FloatRange(1.0, 256.0), default=None,
               help="Fixed segment length [ms, a power of two]; default: adaptive segments within --tolerance.")
-@click.option("--tolerance", type=click.FloatRange(0.5, 10000.0), default=8.0, show_default=True,
-              help="Largest deviation of the contour from the 1 ms trajectory [counts] (adaptive segments); "
-                   "8 counts keep the executed motion's otolith MAG and VAR within 1 % of unsegmented.")
+@click.option("--tolerance", type=click.FloatRange(0.5, 10000.0), default=None,
+              help="Largest deviation of the contour from the 1 ms trajectory [counts] (adaptive segments); a "
+                   "program that cannot meet it is refused. Default: segments aim at 8 counts (the executed "
+                   "motion's otolith MAG and VAR within 1 % of unsegmented) and may deviate up to 0.25 mm of leg "
+                   "where they cannot be that short (a streamed contour; 201 counts on the bundled platform).")
 @click.option("--log", "log_spec", default="pos,err,torque@150ms", show_default=True, callback=_log_option,
               help="Fields to log (pos, err, torque) and period, e.g. err@20ms, or none.")
 @click.option("--log-strategy", type=click.Choice(["auto", "stream", "arrays", "record"]), default="auto",
@@ -75,7 +77,7 @@ from yterm_gen.resources import default_platform_path
 def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | None, card_path: Path | None,
                 gains_path: Path | None, templates_dir: Path | None, algorithm: str, cueing_params: Path | None,
                 stroke_use: float | None,
-                segment_ms: float | None, tolerance: float, log_spec: tuple[tuple[str, ...], float],
+                segment_ms: float | None, tolerance: float | None, log_spec: tuple[tuple[str, ...], float],
                 log_strategy: str, sync_bits: str, sync_period: float, baud: int | None, name: str | None,
                 data_strategy: str, report: bool, homing: bool, watchdog_s: float, identify: bool, legs_spec: str,
                 servo_path: Path | None) -> None:

@@ -65,6 +65,26 @@ from yterm_gen.trajectories import is_length_table, is_pose_table, poses_from_ta
 FloatArray = NDArray[np.float64]
 
 
+#: What adaptive segments aim at by default [counts]: the executed motion's otolith MAG and VAR
+#: stay within 1 % of unsegmented (docs/compile.md).
+INLINE_TOLERANCE_COUNTS = 8.0
+#: The most a contour may deviate by default [m of leg length], where its segments cannot be as
+#: short as the aim needs. Streamed at 19 200 baud a record must travel while the one before it
+#: plays, behind a log line the card may be printing, so segments are 62 to 125 ms long; the
+#: bundled 120 s long drive then deviates up to 171 um (138 counts) with the default log, 45 um
+#: with --log err@150ms, 12 um with --log none (measured). A quarter of a millimetre is below the
+#: servo's own following error on those motions (0.4 to 0.5 mm).
+DEFAULT_LIMIT_M = 0.25e-3
+
+
+def tolerance_for(opts: CompileOptions, platform: Platform) -> float:
+    """The most the contour may deviate [counts]: ``--tolerance`` when given (then also the
+    segments' aim), else :data:`DEFAULT_LIMIT_M` of leg length."""
+    if opts.tolerance_counts is not None:
+        return float(opts.tolerance_counts)
+    return float(math.floor(DEFAULT_LIMIT_M * platform.encoder.counts_per_m))
+
+
 def _bundled(what: str) -> Path:
     from yterm_gen.card import default_card_path
     from yterm_gen.compiler.gains import default_gains_path
@@ -89,7 +109,9 @@ class CompileOptions:
     model: str = "afferent-ym"
     cueing_rate_hz: float = 100.0
     segment_ms: float | None = None
-    tolerance_counts: float = 8.0
+    #: Largest deviation of adaptive segments from the 1 ms trajectory [counts]; None: the
+    #: default of the program's kind (:func:`tolerance_for`).
+    tolerance_counts: float | None = None
     log: LogRequest = field(default_factory=lambda: LogRequest(("pos", "err", "torque"), 0.15, "auto"))
     bit_run: int = 1
     bit_sync: int = 2
@@ -402,6 +424,19 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 
         edges = _replace(edges, lead_in_s=edges.lead_in_s + built.pad * sp)
         _delay_reference(traj, built.pad * sp)
+    tolerance = tolerance_for(opts, platform)
+    if opts.segment_ms is None and seg.worst_deviation > tolerance:
+        # A program that cannot meet its tolerance is not emitted: the user chooses what gives.
+        um = seg.worst_deviation * platform.encoder.metres_per_count * 1e6
+        shortest = int(seg.exponents.min())
+        raise FitError(
+            f"{path}: the contour deviates up to {seg.worst_deviation:.0f} counts ({um:.0f} um) from the trajectory, "
+            f"beyond its tolerance of {tolerance:g} counts"
+            + ("" if opts.tolerance_counts is not None else f" (the default, {DEFAULT_LIMIT_M * 1e3:g} mm of leg)")
+            + (f": streamed at {profile['serial.baud']} baud, segments are at least DT {shortest} "
+               f"({(1 << shortest) * sp * 1000:.0f} ms); a shorter log line (--log err@150ms, or --log none), a "
+               "higher --baud," if strategy == "stream" else f": segments are at least DT {shortest};")
+            + f" or --tolerance {math.ceil(seg.worst_deviation)} or more to accept it")
     if findings:
         shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
         hint = ("" if profile["contour.array_arguments"] else
@@ -414,7 +449,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     program_bytes = text.encode("ascii")
     data_csv = _contour_csv(seg, sync, platform) if strategy in ("arrays", "stream") else None
     budget = _budget(text, lines, profile, seg, log, sync, feeder_time, threads_active, sp, mode, opts,
-                     data_arrays=(2 + len(platform.card_axes)) if strategy == "arrays" else 0, feed=built.feed)
+                     data_arrays=(2 + len(platform.card_axes)) if strategy == "arrays" else 0, feed=built.feed,
+                     tolerance=tolerance)
     budget_text = _budget_text(budget, name)
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
@@ -450,12 +486,7 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         f = built.feed.as_dict()
         summary_lines.append(f"  streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card, "
                              f"worst record {f['worst_window_use']:.0%} of its window; file {name}.contour.csv")
-        if opts.segment_ms is None and seg.worst_deviation > opts.tolerance_counts:
-            drive_warnings = [*drive_warnings, (
-                f"streamed at {profile['serial.baud']} baud, segments are at least DT {f['shortest_dt']} "
-                f"({(1 << f['shortest_dt']) * sp * 1000:.0f} ms): the contour deviates up to "
-                f"{seg.worst_deviation:.0f} counts from the trajectory (tolerance {opts.tolerance_counts:g}); a "
-                "shorter log line (--log err@100ms, or --log none) or a higher --baud allows shorter segments")]
+
     report_html = None
     if opts.report and traj.cueing_results is not None:
         from yterm_gen.report import simulate_report
@@ -607,7 +638,10 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
         if strategy == "stream" and profile["behaviour.dt_applies"] == "play":
             # A DT sent while a record is buffered would change that record's length: one DT.
             return segment_fixed(q, dt_lo, pad), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
-        return segment_adaptive(q, opts.tolerance_counts, dt_lo, profile["contour.dt_max"],
+        # The segments aim at --tolerance, or by default at 8 counts (as short as the line allows
+        # where that is not reached); the default's limit is the bound accepted, not the aim.
+        aim = opts.tolerance_counts if opts.tolerance_counts is not None else INLINE_TOLERANCE_COUNTS
+        return segment_adaptive(q, aim, dt_lo, profile["contour.dt_max"],
                                 profile["contour.increment_max"], pad), "adaptive"
 
     seg, mode = segment(dt_min)
@@ -1051,7 +1085,7 @@ def _assemble(templates: dict[str, str], values: dict[str, Any], log: LogPlan, o
 
 def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentation, log: LogPlan, sync: SyncPlan,
             feeder_time: float, threads: int, sp: float, mode: str, opts: CompileOptions,
-            data_arrays: int = 0, feed: Any = None) -> dict[str, Any]:
+            data_arrays: int = 0, feed: Any = None, tolerance: float | None = None) -> dict[str, Any]:
     from yterm_gen.dmc import parse_program
 
     prog = parse_program(text)
@@ -1093,7 +1127,7 @@ def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentatio
         "segmentation": mode,
         "dt_range": [int(seg.exponents.min()), int(seg.exponents.max())],
         "dt_allowed": [profile["contour.dt_min"], profile["contour.dt_max"]],
-        "tolerance_counts": opts.tolerance_counts if opts.segment_ms is None else None,
+        "tolerance_counts": tolerance if opts.segment_ms is None else None,
         "worst_deviation_counts": seg.worst_deviation,
         "deviation_per_axis_counts": seg.deviation.tolist(),
         "feeder": {"commands_per_segment_max": round(feeder_time / (profile["timing.command_time"] * threads)),

@@ -30,7 +30,7 @@ from typing import Any
 from yterm_gen.compiler.plan import logged_torque_unit
 from yterm_gen.errors import InputError, YtgenError
 from yterm_gen.link.cardclock import CardClock, CardReset
-from yterm_gen.link.client import CardClient, CardCommandError
+from yterm_gen.link.client import CardClient
 from yterm_gen.link.journal import JournalError, run_json
 from yterm_gen.link.upload import away_from_park, program_lines, verify
 
@@ -104,11 +104,13 @@ CLOCK_CHECK_BEATS = 5
 
 
 def _reset_reason(client: CardClient, manifest: dict[str, Any], card_clock: CardClock) -> str | None:
-    """Why the card looks reset (its clock went back, or its homed flag is gone), or None.
+    """Why the card looks reset (its clock went back), or None.
 
-    Asked when a fault cut a run short (a feed the card stopped taking, a link error): a card that
+    Asked when a streamed feed was cut short (the card stopped taking records): a card that
     powered up again refuses contour records like a card that stopped, and a stop sent to it would
-    be commands to a card that holds no program.
+    be commands to a card that holds no program. One reading of ``TIME``, since the run's start
+    read it: a reset card counts again from 0. A reading that fails costs the stop nothing more
+    than its own timeout.
     """
     try:
         card_clock.read()
@@ -116,18 +118,6 @@ def _reset_reason(client: CardClient, manifest: dict[str, Any], card_clock: Card
         return str(exc)
     except YtgenError:
         return None  # the link itself failed: the stop is tried all the same
-    park = manifest.get("park") or {}
-    if manifest.get("kind") == "homing" or "flag" not in park:
-        return None
-    try:
-        flag = client.query_number(f"MG {park['flag']}")
-    except CardCommandError:
-        return f"the card no longer knows its homed flag {park['flag']}: it was reset or powered up again behind the link"
-    except YtgenError:
-        return None
-    if round(flag) != park["home_key"]:
-        return (f"the card's homed flag {park['flag']} reads {flag:g}, not {park['home_key']}: it was reset or powered "
-                "up again behind the link")
     return None
 
 
@@ -138,8 +128,9 @@ RESET_STOP = ("nothing more was sent to the card; the legs rest wherever its pow
 
 def _stop_unless_reset(client: CardClient, manifest: dict[str, Any], capture: LogCapture, record: dict[str, Any],
                        clock: Callable[[], float], card_clock: CardClock, status: str) -> str:
-    """The host's stop after a fault that cut the run short, unless the card was reset (then
-    nothing is sent to it); returns the run's status."""
+    """The host's stop after a feed the card stopped taking, unless the card was reset (then
+    nothing is sent to it); returns the run's status. Not after a link error: a flooded line
+    would let the question delay the stop (measured: the stop's end missed, 48 s more)."""
     reset = _reset_reason(client, manifest, card_clock)
     if reset:
         record["errors"].append(reset)
@@ -486,6 +477,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     client.on_unsolicited = capture.feed
     deadline = clock() + (timeout_s if timeout_s is not None else 2.0 * expected + 30.0)
     heartbeat = f"YHB={facts['heartbeat']}"
+    watchdog_s = float(manifest["park"]["watchdog_s"])
     beats = 0
     end_message = facts["end_message"]
     t_start = clock()
@@ -548,9 +540,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
                     beat = clock()
                     continue
-                # Heartbeats in card seconds: the watchdog counts the card's time (an emulator at
-                # --speed 10 runs ten of them per host second).
-                if clock() - beat >= card_clock.host_seconds(HEARTBEAT_S):
+                # The watchdog counts the card's seconds: a heartbeat at least every 0.6 of it in
+                # card time (an emulator at --speed 10 runs ten per host second), and never more
+                # often than every HEARTBEAT_S host seconds (a busy line carries no more of them).
+                if clock() - beat >= min(HEARTBEAT_S, card_clock.host_seconds(0.6 * watchdog_s)):
                     client.send(heartbeat)
                     beat = clock()
                     beats += 1
@@ -578,7 +571,10 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
             record["stop"] = host_stop(client, manifest, capture, record, clock)
         except YtgenError as exc:
             record["errors"].append(str(exc))
-            status = _stop_unless_reset(client, manifest, capture, record, clock, card_clock, "link error")
+            # The stop first, before any question: a line that floods or garbles the replies must
+            # not keep it from the card (a reset card it reaches moves nothing: no program runs).
+            status = "link error"
+            record["stop"] = host_stop(client, manifest, capture, record, clock)
     finally:
         client.on_unsolicited = None
     if feed is None and feeders:
