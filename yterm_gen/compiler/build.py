@@ -80,6 +80,8 @@ DEFAULT_LIMIT_M = 0.25e-3
 def tolerance_for(opts: CompileOptions, platform: Platform) -> float:
     """The most the contour may deviate [counts]: ``--tolerance`` when given (then also the
     segments' aim), else :data:`DEFAULT_LIMIT_M` of leg length."""
+    if opts.tolerance_limit_counts is not None:
+        return float(opts.tolerance_limit_counts)
     if opts.tolerance_counts is not None:
         return float(opts.tolerance_counts)
     return float(math.floor(DEFAULT_LIMIT_M * platform.encoder.counts_per_m))
@@ -109,9 +111,11 @@ class CompileOptions:
     model: str = "afferent-ym"
     cueing_rate_hz: float = 100.0
     segment_ms: float | None = None
-    #: Largest deviation of adaptive segments from the 1 ms trajectory [counts]; None: the
-    #: default of the program's kind (:func:`tolerance_for`).
+    #: Largest deviation of adaptive segments from the 1 ms trajectory [counts], their aim and
+    #: the limit a program is refused beyond; None: the defaults (:func:`tolerance_for`).
     tolerance_counts: float | None = None
+    #: A limit other than the aim (the identification aims at 1 count and accepts 8).
+    tolerance_limit_counts: float | None = None
     log: LogRequest = field(default_factory=lambda: LogRequest(("pos", "err", "torque"), 0.15, "auto"))
     bit_run: int = 1
     bit_sync: int = 2
@@ -432,7 +436,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         raise FitError(
             f"{path}: the contour deviates up to {seg.worst_deviation:.0f} counts ({um:.0f} um) from the trajectory, "
             f"beyond its tolerance of {tolerance:g} counts"
-            + ("" if opts.tolerance_counts is not None else f" (the default, {DEFAULT_LIMIT_M * 1e3:g} mm of leg)")
+            + ("" if opts.tolerance_counts is not None or opts.tolerance_limit_counts is not None
+               else f" (the default, {DEFAULT_LIMIT_M * 1e3:g} mm of leg)")
             + (f": streamed at {profile['serial.baud']} baud, segments are at least DT {shortest} "
                f"({(1 << shortest) * sp * 1000:.0f} ms); a shorter log line (--log err@150ms, or --log none), a "
                "higher --baud," if strategy == "stream" else f": segments are at least DT {shortest};")

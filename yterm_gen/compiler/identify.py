@@ -31,7 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kinematics import leg_lengths
-from yterm_gen.compiler.build import Compiled, CompileOptions, compile_file, load_setup
+from yterm_gen.compiler.build import (
+    INLINE_TOLERANCE_COUNTS,
+    Compiled,
+    CompileOptions,
+    compile_file,
+    load_setup,
+)
 from yterm_gen.compiler.plan import FitError, LogRequest
 from yterm_gen.manifest import manifest_json
 from yterm_gen.tables import format_columns
@@ -118,7 +124,8 @@ def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 
                                  ["%.3f"] + ["%.7f"] * 6)
             src.write_text(csv)
             leg_opts = replace(opts, name=name, log=LogRequest(FIELDS, period, "record"), log_legs=(n,),
-                               tolerance_counts=1.0, segment_ms=None, data_strategy="inline")
+                               tolerance_counts=1.0, tolerance_limit_counts=INLINE_TOLERANCE_COUNTS, segment_ms=None,
+                               data_strategy="inline")
             try:
                 compiled = compile_file(src, leg_opts)
             except FitError as exc:
