@@ -343,6 +343,8 @@ def test_a_faulted_run_says_where_it_ended(tm1_run, tmp_path: Path) -> None:  # 
     assert abs(ending["contour_s"] - doc["log"]["covered_s"][1]) < 0.3
     assert f"the run ended with YTGEN WATCHDOG at {ending['contour_s']:.2f} s of the" in text
     assert "status 'fault: YTGEN WATCHDOG'" in text and "the analysis covers that span only" in text
+    # The DAQ file (the whole run's here) aligns on the toggles of the span the log covers.
+    assert doc["alignment"]["matched"] > 5 and doc["alignment"]["jitter_max_s"] < 2e-3
 
 
 def test_a_daq_file_of_another_run_is_refused(tm1_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -542,3 +544,22 @@ def test_a_jump_in_the_imu_record_is_flagged(tm1_run, tmp_path: Path) -> None:  
     warnings = json.loads((tmp_path / "a" / "summary.json").read_text())["runs"][0]["warnings"]
     jump = [w for w in warnings if "IMU specific_force_x: 2 jumps" in w]
     assert jump and re.search(r"largest [+-]2(\.\d)? m/s\^2 at \d+\.\d{3} s", jump[0]), warnings
+
+
+def test_sync_alignment_refuses_a_periodic_match_and_finds_a_prefix() -> None:
+    from yterm_gen.analysis.align import align
+    from yterm_gen.compiler.plan import _intervals
+
+    # Evenly spaced toggles match the edges one period off as well as at the true offset.
+    card = np.arange(0.5, 60.0, 0.5)
+    with pytest.raises(InputError, match="match two ways"):
+        align(card, np.concatenate([card - 0.5, [card[-1]]]) + 3.0)
+    # The sync plan's pseudo-random intervals match at one offset only, and a run that ended
+    # early (its toggles a prefix of what the DAQ recorded of the line) aligns as well.
+    draws = _intervals()
+    card = np.cumsum([0.5 * next(draws) for _ in range(120)])
+    edges = 3.0 + card * (1 + 2e-4)
+    fit = align(card, edges)
+    assert fit.matched == card.size and abs(fit.offset_s - 3.0) < 1e-9
+    early = align(card[:40], np.concatenate([edges, [edges[-1] + 0.3]]))
+    assert early.matched == 40 and abs(early.offset_s - 3.0) < 1e-6

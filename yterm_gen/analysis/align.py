@@ -168,10 +168,18 @@ def align(card_s: FloatArray, edges_s: FloatArray, *, tol_s: float = 0.004, max_
         raise InputError(f"the DAQ's sync channel shows {edges.size} edges; at least 3 are needed (is the sync "
                          "line wired and mapped?)")
     heads_c, tails_c = card[: min(8, card.size)], card[-min(8, card.size):]
-    heads_e, tails_e = edges[: min(8, edges.size)], edges[-min(8, edges.size):]
-    # Every line through a head pair and a tail pair (first toggles to first edges, last to
-    # last) within the drift bound, in loop order, scored by how many toggles it matches.
-    c0, e0, c1, e1 = (g.ravel() for g in np.meshgrid(heads_c, heads_e, tails_c, tails_e, indexing="ij"))
+    heads_e = edges[: min(8, edges.size)]
+    # Every line through a head pair (first toggles to first edges) and a tail pair (last toggles
+    # to the edges the drift bound allows there), scored by how many toggles it matches. The
+    # tail's edges are looked for where the head and the drift put them, not at the DAQ file's
+    # end: a run that ended early toggled no further, and its DAQ file goes on recording.
+    # Eight edges around where no drift puts the tail, as there are eight at each end, so the
+    # search stays 8^4 lines however long the run (the drift bound then keeps those within it).
+    c0, e0, c1 = (g.ravel() for g in np.meshgrid(heads_c, heads_e, tails_c, indexing="ij"))
+    mid = np.searchsorted(edges, e0 + (c1 - c0))
+    pick = np.clip(mid[:, None] + np.arange(-4, 4)[None, :], 0, edges.size - 1)
+    c0, e0, c1 = (np.repeat(a, 8) for a in (c0, e0, c1))
+    e1 = edges[pick.ravel()]
     span_ok = c1 - c0 >= 0.5 * (card[-1] - card[0])
     with np.errstate(divide="ignore", invalid="ignore"):
         slope = (e1 - e0) / (c1 - c0)

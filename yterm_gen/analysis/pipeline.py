@@ -269,6 +269,8 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
             raise InputError(f"{daq_setup.path}: no channel with quantity 'sync'; the DAQ cannot be aligned")
         card_t = (np.array([t["sample"] for t in man["sync"]["toggles"]], dtype=np.float64)
                   + man["sync"]["latency_samples"]) * dt
+        if not covered.all():
+            card_t = card_t[card_t <= grid[-1]]  # a run that ended early toggled no further
         edges = _identified_edges(sync_edges(daq.time_s, daq.channel(sync.column)), man, inputs, daq.path)
         fit = align(card_t, edges)
         step("IMU")
