@@ -11,14 +11,14 @@ The check is exact on the card and on the host because every term is an integer 
 intermediate stays inside the card's range (``ytgen check`` proves it, :mod:`yterm_gen.dmc.ranges`):
 
 * ``t mod 16384`` for the time (``t - 16384 @INT[t/16384]``: a division by a power of two is exact
-  in the card's 16-bit fraction, and a time is never negative), which bounds the time's term;
+  in the card's 16-bit fraction, and a time is never negative), which bounds the time's term; a
+  changed digit of the time changes it still (``d 10^k`` with ``k < 8`` is no multiple of 2^14);
 * plus ``w_i v_i`` for the i-th value, with weights 2, 3, 4...: a changed digit in any value
-  changes the sum (no multiple of 10 up to 10^8 is a multiple of 2^14), and values swapped between
-  places change it too.
+  changes the sum, and two different values swapped between places change it too.
 
 Torque is snapshotted as an integer in the card's resolution (``@INT[_TTA*10000]``, 0.1 mV, where
 the card reports volts), so that it is a term of the check like the others; the manifest gives the
-factor back to the card's unit (``logging.scale``).
+factor back to the card's unit (``logging.check.scale``).
 
 A repeated line carries a valid check: the host drops a line whose time it has already read. A lost
 line shows as a gap in the times. :func:`verify` is the host's side of both.
