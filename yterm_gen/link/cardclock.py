@@ -1,8 +1,8 @@
 """The card's clock as the host sees it: ``TIME`` read over the link, tied to the host's clock.
 
-The card's margins (the watchdog's, a streamed contour's feed check) run on the card's clock, and
-the host must measure its own in the same seconds: an emulator at ``--speed 10`` runs ten card
-seconds per host second, a real card a little off the host's crystal. Each reading of ``MG TIME``
+The card's margins (the watchdog's, a streamed contour's feed check) run on the card's clock, which
+need not be the host's: an emulator at ``--speed 10`` runs ten card seconds per host second, a real
+card a little off the host's crystal. Each reading of ``MG TIME``
 is placed at the middle of its round trip; the rate is the slope between the latest reading and
 the newest one at least :attr:`CardClock.MIN_BASELINE_S` host seconds older (a 2 ms round trip over
 half a second is 0.4 %; between readings the error grows with that). Until two readings that far
