@@ -24,7 +24,7 @@ from cueing.indicators import channel_scores
 from cueing.simulator import SimulatorSetup, simulator_sensor_states
 from kinematics import forward_kinematics_trajectory
 from yterm_gen.card import default_card_path
-from yterm_gen.compiler.build import INLINE_TOLERANCE_COUNTS, CompileOptions, compile_file
+from yterm_gen.compiler.build import DEFAULT_AIM_COUNTS, CompileOptions, compile_file
 from yterm_gen.compiler.gains import default_gains_path
 from yterm_gen.cueing_config import load_vestibular
 from yterm_gen.emulator.protocol_ytsim import build_model, shared_models
@@ -92,7 +92,7 @@ def executed_scores(tolerance: float) -> dict[str, tuple[float, float]]:
 
 def main() -> None:
     fine = executed_scores(1.0)
-    for label, tol in (("default", INLINE_TOLERANCE_COUNTS), ("tol40", 40.0)):
+    for label, tol in (("default", DEFAULT_AIM_COUNTS), ("tol40", 40.0)):
         other = executed_scores(tol)
         for axis in "xyz":
             for j, name in enumerate(("mag", "var")):

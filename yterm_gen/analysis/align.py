@@ -11,6 +11,7 @@ well, the alignment refuses rather than guess.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,7 +50,7 @@ def sync_edges(time_s: FloatArray, volts: FloatArray, threshold: float | None = 
     return time_s[idx] + frac * (time_s[idx + 1] - time_s[idx])
 
 
-def decode_identity(edges_s: FloatArray, spec: dict[str, float]) -> tuple[int, FloatArray] | None:
+def decode_identity(edges_s: FloatArray, spec: dict[str, Any]) -> tuple[int, FloatArray] | None:
     """The run identity the program put on the sync line before its contour, and the edges left.
 
     Parameters

@@ -67,7 +67,7 @@ FloatArray = NDArray[np.float64]
 
 #: What adaptive segments aim at by default [counts]: the executed motion's otolith MAG and VAR
 #: stay within 1 % of unsegmented (docs/compile.md).
-INLINE_TOLERANCE_COUNTS = 8.0
+DEFAULT_AIM_COUNTS = 8.0
 #: The most a contour may deviate by default [m of leg length], where its segments cannot be as
 #: short as the aim needs. Streamed at 19 200 baud a record must travel while the one before it
 #: plays, behind a log line the card may be printing, so segments are 62 to 125 ms long; the
@@ -491,7 +491,6 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         f = built.feed.as_dict()
         summary_lines.append(f"  streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card, "
                              f"worst record {f['worst_window_use']:.0%} of its window; file {name}.contour.csv")
-
     report_html = None
     if opts.report and traj.cueing_results is not None:
         from yterm_gen.report import simulate_report
@@ -645,7 +644,7 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
             return segment_fixed(q, dt_lo, pad), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
         # The segments aim at --tolerance, or by default at 8 counts (as short as the line allows
         # where that is not reached); the default's limit is the bound accepted, not the aim.
-        aim = opts.tolerance_counts if opts.tolerance_counts is not None else INLINE_TOLERANCE_COUNTS
+        aim = opts.tolerance_counts if opts.tolerance_counts is not None else DEFAULT_AIM_COUNTS
         return segment_adaptive(q, aim, dt_lo, profile["contour.dt_max"],
                                 profile["contour.increment_max"], pad), "adaptive"
 
@@ -1217,7 +1216,6 @@ def _manifest(path: Path, name: str, traj: Trajectory, platform: Platform, profi
                     "check": (manifest_entry(log.fields, log.axes, profile) if log.strategy == "stream" else None),
                     "bytes_per_s": log.bytes_per_s, "reason": log.reason, "rejected": log.rejected},
         "sync": {"bit_run": sync.bit_run, "bit_sync": sync.bit_sync, "period_s": sync.period_s,
-
                  "latency_samples": 1,
                  "toggles": [{"segment": i, "sample": s, "state": st} for i, s, st in sync.toggles]},
         "cueing": traj.cueing,

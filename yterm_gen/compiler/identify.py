@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from kinematics import leg_lengths
 from yterm_gen.compiler.build import (
-    INLINE_TOLERANCE_COUNTS,
+    DEFAULT_AIM_COUNTS,
     Compiled,
     CompileOptions,
     compile_file,
@@ -124,7 +124,7 @@ def compile_identify(opts: CompileOptions, legs: tuple[int, ...] = (1, 2, 3, 4, 
                                  ["%.3f"] + ["%.7f"] * 6)
             src.write_text(csv)
             leg_opts = replace(opts, name=name, log=LogRequest(FIELDS, period, "record"), log_legs=(n,),
-                               tolerance_counts=1.0, tolerance_limit_counts=INLINE_TOLERANCE_COUNTS, segment_ms=None,
+                               tolerance_counts=1.0, tolerance_limit_counts=DEFAULT_AIM_COUNTS, segment_ms=None,
                                data_strategy="inline")
             try:
                 compiled = compile_file(src, leg_opts)

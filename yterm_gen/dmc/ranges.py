@@ -162,7 +162,8 @@ class Bounds:
                            else Span(min(x.lo, y.lo), min(x.hi, y.hi)))
             c = _remainder(e)
             if c is not None:
-                # @INT truncates toward zero: the remainder has the sign of a, and |r| < c.
+                # |r| < c, and r is 0 or of a's sign whether @INT truncates or floors (a < 0
+                # floored gives 0 <= r < c, inside the same span).
                 out = Span(0.0 if a.lo >= 0 else -c, 0.0 if a.hi <= 0 else c)
         else:
             out = FULL

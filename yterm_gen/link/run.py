@@ -103,24 +103,6 @@ class RunError(YtgenError):
 CLOCK_CHECK_BEATS = 5
 
 
-def _reset_reason(client: CardClient, manifest: dict[str, Any], card_clock: CardClock) -> str | None:
-    """Why the card looks reset (its clock went back), or None.
-
-    Asked when a streamed feed was cut short (the card stopped taking records): a card that
-    powered up again refuses contour records like a card that stopped, and a stop sent to it would
-    be commands to a card that holds no program. One reading of ``TIME``, since the run's start
-    read it: a reset card counts again from 0. A reading that fails costs the stop nothing more
-    than its own timeout.
-    """
-    try:
-        card_clock.read()
-    except CardReset as exc:
-        return str(exc)
-    except YtgenError:
-        return None  # the link itself failed: the stop is tried all the same
-    return None
-
-
 #: What the run record says of the legs after a reset (nothing more is sent to the card).
 RESET_STOP = ("nothing more was sent to the card; the legs rest wherever its power-up left them (motors off, "
               "back-driven onto their stops): home it before anything else")
@@ -129,13 +111,22 @@ RESET_STOP = ("nothing more was sent to the card; the legs rest wherever its pow
 def _stop_unless_reset(client: CardClient, manifest: dict[str, Any], capture: LogCapture, record: dict[str, Any],
                        clock: Callable[[], float], card_clock: CardClock, status: str) -> str:
     """The host's stop after a feed the card stopped taking, unless the card was reset (then
-    nothing is sent to it); returns the run's status. Not after a link error: a flooded line
-    would let the question delay the stop (measured: the stop's end missed, 48 s more)."""
-    reset = _reset_reason(client, manifest, card_clock)
-    if reset:
-        record["errors"].append(reset)
-        record["stop"] = [reset, RESET_STOP]
+    nothing is sent to it); returns the run's status.
+
+    A card that powered up again refuses contour records like a card that stopped, and a stop
+    sent to it would be commands to a card that holds no program: one reading of ``TIME`` tells
+    (a reset card counts again from 0); a reading that fails costs the stop only its timeout.
+    Not after a link error: a flooded line would let the question delay the stop (measured: the
+    stop's end missed, 48 s more).
+    """
+    try:
+        card_clock.read()
+    except CardReset as exc:
+        record["errors"].append(str(exc))
+        record["stop"] = [str(exc), RESET_STOP]
         return "card reset"
+    except YtgenError:
+        pass  # the link itself failed: the stop is tried all the same
     record["stop"] = host_stop(client, manifest, capture, record, clock)
     return status
 
@@ -363,23 +354,20 @@ def expected_duration(manifest: dict[str, Any]) -> float:
 TIME_MAX = 2**31 - 1
 
 
-def check_clock(client: CardClient, manifest: dict[str, Any], card_clock: CardClock | None = None) -> float:
-    """Refuse a run that could see the card's ``TIME`` roll over; returns ``TIME`` (read through
-    ``card_clock`` when given, its first reading).
+def check_clock(card_clock: CardClock, manifest: dict[str, Any]) -> None:
+    """Refuse a run that could see the card's ``TIME`` roll over (the clock's first reading).
 
     The log's time (``TIME-YT0``) and a streamed contour's feed check (``TIME-YC0``) assume that
     TIME does not roll over during the run; a card powered for about 24 days would. The margin is
     twice the run's expected length plus an hour.
     """
-    profile = manifest["card_profile"]
-    ticks_per_s = profile.get("time_ticks_per_sample", 1.0) / profile["sample_period_s"]
-    now = client.query_number("MG TIME") if card_clock is None else card_clock.read()
+    ticks_per_s = card_clock.ticks_per_s
+    now = card_clock.read()
     needed = (2.0 * expected_duration(manifest) + 3600.0) * ticks_per_s
     if now + needed > TIME_MAX:
         days = (TIME_MAX - now) / ticks_per_s / 86400.0
         raise RunError(f"the card's clock (TIME {now:.0f}) rolls over in {days:.2f} days, within this run's margin; "
                        "power-cycle the card (then home it) before running; nothing moved")
-    return now
 
 
 def check_homed(client: CardClient, manifest: dict[str, Any]) -> None:
@@ -454,7 +442,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         records = records_from_manifest(manifest, manifest_path.parent)
     profile = manifest["card_profile"]
     card_clock = CardClock(client, profile.get("time_ticks_per_sample", 1.0) / profile["sample_period_s"], clock)
-    check_clock(client, manifest, card_clock)
+    check_clock(card_clock, manifest)
     if not homing:
         check_homed(client, manifest)
     if not confirm():
@@ -681,7 +669,6 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
     for name, data in (side or {}).items():
         (folder / name).write_bytes(data)
     (folder / "run.json").write_bytes(run_json(result["run"]))
-
 
 
 def _collect_arrays(client: CardClient, log: dict[str, Any], torque_unit: str) -> str:
