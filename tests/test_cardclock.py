@@ -59,3 +59,22 @@ def test_a_clock_that_goes_back_is_a_reset_card() -> None:
     card.host = 100.0
     with pytest.raises(CardReset, match="clock went back"):
         cc.read()
+
+
+def test_of_several_readings_the_quickest_is_kept() -> None:
+    card = _Card(1.0)
+    trips = iter([0.030, 0.002, 0.015])
+
+    def query(command: str) -> float:
+        trip = next(trips)
+        card.host += trip / 2
+        ticks = card.offset + (card.host - 100.0) * 1024.0
+        card.host += trip / 2
+        return float(int(ticks))
+
+    card.query_number = query  # type: ignore[method-assign]
+    cc = CardClock(card, 1024.0, card.clock)
+    cc.read(tries=3)
+    (h, ticks), = cc.readings
+    assert h == pytest.approx(100.0 + 0.030 + 0.001) and len(cc.readings) == 1
+    assert ticks == int(5000.0 + (h - 100.0) * 1024.0)

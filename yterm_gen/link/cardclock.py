@@ -51,11 +51,22 @@ class CardClock:
         self.readings: deque[tuple[float, float]] = deque(maxlen=64)
         self._ratio = 1.0
 
-    def read(self) -> float:
-        """Read ``TIME`` [ticks]; raises :class:`CardReset` when it went back."""
-        t0 = self.host()
-        ticks = self.client.query_number("MG TIME")
-        h = 0.5 * (t0 + self.host())
+    def read(self, tries: int = 1) -> float:
+        """Read ``TIME`` [ticks]; raises :class:`CardReset` when it went back.
+
+        With ``tries`` above 1, of that many readings the one with the shortest round trip is kept
+        (as NTP does): the tick is read somewhere between asking and hearing, and a busy host
+        stretches that window.
+        """
+        best: tuple[float, float, float] | None = None
+        for _ in range(tries):
+            t0 = self.host()
+            value = self.client.query_number("MG TIME")
+            t1 = self.host()
+            if best is None or t1 - t0 < best[0]:
+                best = (t1 - t0, value, 0.5 * (t0 + t1))
+        assert best is not None
+        _, ticks, h = best
         if self.readings and ticks < self.readings[-1][1]:
             raise CardReset(f"the card's clock went back from {self.readings[-1][1]:.0f} to {ticks:.0f} ticks during "
                             "the run: the card was reset or powered up again behind the link")

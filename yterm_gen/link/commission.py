@@ -505,23 +505,15 @@ def _codes(client: CardClient, r: Commissioning) -> None:
 
 def _sample_period(client: CardClient, r: Commissioning, seconds: float, clock: Callable[[], float],
                    sleep: Callable[[float], None]) -> None:
-    def reading() -> tuple[float, float]:
-        # The tick is read somewhere between asking and hearing; a busy host stretches that window,
-        # so of three readings the one with the shortest round trip is kept (as NTP does).
-        best: tuple[float, float, float] | None = None
-        for _ in range(3):
-            t0 = clock()
-            ticks = client.query_number("MG TIME")
-            t1 = clock()
-            if best is None or t1 - t0 < best[0]:
-                best = (t1 - t0, ticks, 0.5 * (t0 + t1))
-        assert best is not None
-        return best[1], best[2]
+    from yterm_gen.link.cardclock import CardClock
 
-    a, ta = reading()
+    # Each end the quickest of three readings (CardClock.read); in ticks per host second.
+    card_clock = CardClock(client, 1.0, clock)
+    card_clock.read(tries=3)
     sleep(seconds)
-    b, tb = reading()
-    rate = (b - a) / (tb - ta)
+    card_clock.read(tries=3)
+    (ta, _), (tb, _) = card_clock.readings
+    rate = card_clock.ratio
     # The two documented sample rates are 2.4 % apart; a reading within 1 % of one is that one.
     nominal = {1024.0: 1.0 / 1024.0, 1000.0: 0.001}
     near = min(nominal, key=lambda f: abs(rate / f - 1.0))
