@@ -69,18 +69,36 @@ def _parked(model: Any) -> bool:
 
 
 def test_streamed_program_keeps_only_the_resident_part(streamed: Any, tmp_path: Path) -> None:
+    from yterm_gen.compiler.stream import record_check
+
     man = streamed.manifest
     data = man["contour"]["data"]
     assert data["strategy"] == "stream" and data["file"] == "tm1.contour.csv"
     program = streamed.files["tm1.dmc"].decode()
-    assert "CD " not in program.replace("DT 0;CD ", "")  # no contour record in the program
-    assert 'MG {^13}{^10}"YTGEN FEED"' in program and "JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)" in program
+    # No contour record in the program: the player's one CD of variables, and the end of contour.
+    cds = [ln for ln in program.split("\r") if "CD " in ln]
+    assert cds == ["DT YRT;CD YGA,YGB,YGC,YGD,YGE,YGF;WC", "DT 0;CD 0,0,0,0,0,0"], cds
+    ring = data["ring"]
+    assert ring["records"] >= 8 and ring["records"] & (ring["records"] - 1) == 0  # a power of two
+    assert f"DM QA[{ring['records']}]" in program and 'MG {^13}{^10}"YTGEN FEED"' in program
+    assert "JP #YFLATE,YRW<=YRP" in program and "JP #YFBAD," in program
+    # The ring holds at least three seconds of the shortest segments.
+    assert data["feed"]["slack_s"] >= 3.0
     records = list(records_from_manifest(man, _write(streamed, tmp_path)))
     assert len(records) == data["count"] == len(man["contour"]["segment_exponents"])
-    assert records[0].line.startswith("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256")  # the rest first
-    # Every planned sync toggle rides on a record.
-    assert sum(";SB " in r.line or ";CB " in r.line for r in records) == len(man["sync"]["toggles"])
-    # The lines are the compiler's own plan, and each fits its window within the cap.
+    size = ring["records"]
+    states = []
+    for k, rec in enumerate(records):
+        stmts = dict(part.split("=") for line in rec.full for part in line.split(";"))
+        assert stmts.pop("YRW") == str(k + 1) and rec.full[-1].endswith(f"YRW={k + 1}")
+        values = {name: int(stmts[f"{name}[{k % size}]"]) for name in ring["arrays"]}
+        legs = [values[n] for n in ring["arrays"][2:-1]]
+        assert values["QK"] == record_check(k, values["QT"], values["QS"], legs)
+        states.append(values["QS"])
+        # The lines written leave out only what the slot already holds.
+        assert set(rec.lines[0].split(";")) <= set(";".join(rec.full).split(";")) or k >= size
+    # Every planned sync toggle is a change of the state the player sets.
+    assert sum(a != b for a, b in zip([0, *states], states, strict=False)) == len(man["sync"]["toggles"])
     assert data["feed"]["worst_window_use"] <= 0.6
     assert abs(sum(r.duration_s for r in records) - man["contour"]["end_sample"]
                * man["card_profile"]["sample_period_s"]) < 1e-9
@@ -147,7 +165,9 @@ def test_streamed_run_on_the_emulator_with_margins_and_analysis(streamed: Any, t
     assert feed["records"] == streamed.manifest["contour"]["data"]["count"] and feed["late"] == 0
     assert feed["margin_min_s"] > 0.0
     rows = np.genfromtxt(tmp_path / "run" / "feed.csv", delimiter=",", names=True)
-    assert rows.size == feed["records"] and np.all(rows["margin_s"][1:] > 0)
+    assert rows.size == feed["polls"] and rows["written_1"][-1] == feed["records"]
+    started = rows["played_1"] > 0
+    assert np.all(rows["margin_s"][started] > 0) and np.all(np.isnan(rows["margin_s"][~started]))
     from yterm_gen import api
 
     analysis = api.analyze(tmp_path / "run", daq=tmp_path / "run" / "daq.lvm")
@@ -155,33 +175,66 @@ def test_streamed_run_on_the_emulator_with_margins_and_analysis(streamed: Any, t
     assert run0["following_error_m"]["leg1"]["rms"] < 0.001 and run0["alignment"]
 
 
-def test_a_card_that_refuses_records_when_full_is_fed_as_well(streamed: Any, tmp_path: Path) -> None:
+def test_the_feed_does_not_depend_on_how_the_card_answers_a_full_buffer(tmp_path: Path) -> None:
+    """The host never sends CD: a card that refuses a CD while its buffer is full (the other
+    reading of behaviour.contour_full) plays the same ring, and nothing is refused."""
     card = tmp_path / "card.toml"
     card.write_text(data_path("cards", "smc2000.toml").read_text().replace(
         'contour_full = { value = "wait"', 'contour_full = { value = "refuse"'))
-    # A card that refuses leaves the host only one segment's time: segments of 250 ms, 647 counts off.
-    compiled = compile_file(TM1, CompileOptions(data_strategy="stream", card_path=card, tolerance_counts=1000.0))
+    compiled = compile_file(TM1, CompileOptions(data_strategy="stream", card_path=card))
     model, client = _homed("refuse", card=str(card))
     out = _run(client, model, compiled)
     assert out["status"] == "done", out["run"]
-    assert out["run"]["feed"]["retries"] > 0 and out["run"]["feed"]["late"] == 0
+    assert out["run"]["feed"]["retries"] == 0 and out["run"]["feed"]["late"] == 0
 
 
-def test_a_feeder_that_falls_behind_ends_in_the_controlled_stop(streamed: Any) -> None:
+def _accel_m_s2(model: Any, metres_per_count: float) -> float:
+    """The largest change of any leg's commanded speed in one servo sample, as an acceleration."""
+    cmd = np.array([c for _, c, _ in model.truth], dtype=float)
+    v = np.diff(cmd, axis=0) / model.dt * metres_per_count
+    return float(np.abs(np.diff(v, axis=0)).max() / model.dt)
+
+
+def test_a_host_stalled_for_a_second_costs_the_run_nothing(streamed: Any) -> None:
+    model, client = _homed("stall")
+
+    def stall(k: int) -> None:
+        if k in (40, 80):
+            model.tick(1.2)  # the host is stopped (SIGSTOP, a virus scan) for 1.2 s of the card's time
+
+    out = _run(client, model, streamed, feed_stall=stall)
+    assert out["status"] == "done", out["run"]
+    feed = out["run"]["feed"]
+    assert feed["late"] == 0 and feed["records"] == streamed.manifest["contour"]["data"]["count"]
+    # The ring held more than the stall: the smallest margin is what was left of it.
+    assert 0.5 < feed["margin_min_s"] < streamed.manifest["contour"]["data"]["feed"]["slack_s"]
+
+
+def test_a_feed_that_falls_behind_stops_smoothly_before_the_data_runs_out(streamed: Any) -> None:
+    """The host stays alive (its heartbeats reach the card) but writes no record for longer than
+    the ring lasts: the card's player stops at the start of the last segment it holds, through
+    the controlled stop, without the velocity step of a contour that starves."""
+    from yterm_gen.platform import load_platform
+    from yterm_gen.resources import default_platform_path
+
     model, client = _homed("late")
+    model.truth_every = 1
 
     def stall(k: int) -> None:
         if k == 40:
-            model.tick(0.6)  # the host is busy elsewhere for 0.6 s: the card runs out of data
+            for _ in range(80):  # 8 s of the card's time, the heartbeat renewed every 0.1 s
+                client.send("YHB=20")
+                model.tick(0.1)
 
     out = _run(client, model, streamed, feed_stall=stall)
-    assert out["status"].startswith("fault"), out["run"]
+    assert out["status"] == "fault: YTGEN FEED LATE", out["run"]
+    assert out["run"]["feed"]["late"] == 1
     said = " ".join(out["run"]["stop"])
     assert "PARKED" in said and "every leg on its park" in said
-    assert _parked(model)
-    # The card saw it first or the host did; either way the feed stopped there, and what it
-    # measured up to there is kept.
-    assert out["run"]["feed"]["records"] <= 41 and out["feed.csv"].count("\n") == out["run"]["feed"]["records"] + 1
+    assert _parked(model) and b"YTGEN WATCHDOG" not in model.printed
+    platform = load_platform(default_platform_path())
+    worst = _accel_m_s2(model, platform.encoder.metres_per_count)
+    assert worst <= platform.actuator.acceleration_max_m_s2, worst
 
 
 def test_a_card_reset_mid_feed_is_recognised_and_sent_nothing_more(streamed: Any) -> None:
@@ -322,24 +375,23 @@ def test_emulate_paces_the_host_bytes_at_the_baud(tmp_path: Path) -> None:
 
 
 def test_a_card_that_never_takes_a_record_ends_the_feed() -> None:
-    """Refused again and again (the first record too: a card not in contour mode), the feeder
-    gives up after 2 s instead of asking for ever."""
+    """Refused again and again (a card without the ring's arrays), the feeder writes the record
+    whole three times more, then stops the run."""
     from yterm_gen.link.client import CardCommandError
     from yterm_gen.link.feed import Feeder, FeedError, Record
 
-    now = [0.0]
+    sent: list[str] = []
 
     class Refusing:
         def send(self, line: str) -> list[str]:
+            sent.append(line)
             raise CardCommandError(line, 6, "Number out of range")
 
-    def wait(seconds: float) -> None:
-        now[0] += seconds
-
-    feeder = Feeder(Refusing(), "YHB=20", lambda: now[0], lambda: False, wait=wait)
-    with pytest.raises(FeedError, match="has not taken record 0"):
-        feeder.run([Record("DT 8;CD 0,0,0,0,0,0;YC0=TIME;YFS=1;YFT=256", 0.25)])
-    assert 2.0 < now[0] < 2.1 and feeder.result.records == 0
+    feeder = Feeder(Refusing(), "YHB=20", lambda: 0.0, lambda: None, 8, 1.0)
+    with pytest.raises(FeedError, match="refused record 0 4 times"):
+        feeder.run([Record(("QA[0]=1;YRW=1",), ("QT[0]=8;QA[0]=1;YRW=1",), 0.25)])
+    assert feeder.result.records == 0 and feeder.result.retries == 3
+    assert [s.split(";YHB")[0] for s in sent] == ["QA[0]=1;YRW=1"] + ["QT[0]=8;QA[0]=1;YRW=1"] * 3
 
 
 def test_a_feed_cut_short_by_a_signal_keeps_what_it_fed(streamed: Any) -> None:
@@ -354,15 +406,15 @@ def test_a_feed_cut_short_by_a_signal_keeps_what_it_fed(streamed: Any) -> None:
 
     out = _run(client, model, streamed, feed_stall=stall)
     assert out["status"] == "interrupted" and out["run"]["signal"] == "SIGTERM", out["run"]
-    assert out["run"]["feed"]["records"] == 30 and out["feed.csv"].count("\n") == 31
+    assert out["run"]["feed"]["records"] == 30 and out["feed.csv"].startswith("time (s),played (1),written (1)")
     assert "PARKED" in " ".join(out["run"]["stop"]) and _parked(model)
 
 
 @pytest.mark.slow
-def test_an_emulator_faster_than_the_card_is_said_and_its_watchdog_fed(tmp_path: Path) -> None:
+def test_an_emulator_faster_than_the_card_is_fed_in_its_own_time(tmp_path: Path) -> None:
     """ytgen emulate --speed 10: the card's watchdog counts card seconds, so the host's heartbeats
-    follow the card's clock (at host seconds the watchdog would fire during the lift); the run
-    says that the feed's margins, in host seconds, do not hold at that speed."""
+    follow the card's clock (at host seconds the watchdog would fire during the lift), and the
+    feed's margins count the card's segments: the run is done, its margins agree with the card."""
     build = tmp_path / "build"
     assert _process("compile", "--homing", "-o", str(build))[0] == 0
     assert _process("compile", str(TM1), "--data", "stream", "-o", str(build))[0] == 0
@@ -375,15 +427,16 @@ def test_an_emulator_faster_than_the_card_is_said_and_its_watchdog_fed(tmp_path:
                               "--yes")
         assert code == 0, text
         assert _process("upload", str(build / "tm1.dmc"), "--port", port)[0] == 0
-        _, text = _process("run", str(build / "tm1.manifest.json"), "--port", port, "-o", str(tmp_path / "r"),
-                           "--yes")
+        code, text = _process("run", str(build / "tm1.manifest.json"), "--port", port, "-o", str(tmp_path / "r"),
+                              "--yes")
     finally:
         emu.terminate()
         _, told = emu.communicate(timeout=30)
     record = json.loads((tmp_path / "r" / "run.json").read_text())
     assert 1.5 < record["card_seconds_per_host_second"] < 11.0, record  # 10, less what a busy host drops
-    assert "of its seconds per host second" in text and "stream at the card's real speed" in text
-    assert "WATCHDOG" not in told  # fed at the card's pace through the lift
+    assert code == 0 and record["status"] == "done", text
+    assert record["feed"]["late"] == 0 and record["feed"]["margin_min_s"] > 0.5, record["feed"]
+    assert "WATCHDOG" not in told
 
 
 def test_a_streamed_contour_meets_its_tolerance_or_is_refused(tmp_path: Path) -> None:
@@ -398,5 +451,5 @@ def test_a_streamed_contour_meets_its_tolerance_or_is_refused(tmp_path: Path) ->
     assert man["contour"]["worst_deviation_counts"] <= man["contour"]["tolerance_counts"] == 201
     code, text = _process("compile", str(drive), "--tolerance", "20", "-o", str(tmp_path / "no"))
     assert code == 4 and "Traceback" not in text, text
-    assert "beyond its tolerance of 20 counts" in text and "--log none" in text and "--tolerance " in text
+    assert "beyond its tolerance of 20 counts" in text and "--baud" in text and "--tolerance " in text
     assert not (tmp_path / "no").exists()

@@ -49,7 +49,9 @@ from yterm_gen.resources import default_platform_path
                    "motion's otolith MAG and VAR within 1 % of unsegmented) and may deviate up to 0.25 mm of leg "
                    "where they cannot be that short (a streamed contour; 201 counts on the bundled platform).")
 @click.option("--log", "log_spec", default="pos,err,torque@150ms", show_default=True, callback=_log_option,
-              help="Fields to log (pos, err, torque) and period, e.g. err@20ms, or none.")
+              help="Fields to log (pos, err, torque) and period, e.g. err@20ms, or none. The default's period "
+                   "is lengthened (at most doubled) where a streamed log does not fit beside a streamed "
+                   "contour's feed at 19 200 baud; the compile summary says so.")
 @click.option("--log-strategy", type=click.Choice(["auto", "stream", "arrays", "record"]), default="auto",
               show_default=True, help="How to log: MG stream, thread into arrays, or the card's recorder.")
 @click.option("--sync-bits", default="1,2", show_default=True,
@@ -113,7 +115,9 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
         gains_path=gains_path or default_gains_path(),
         templates_dir=templates_dir or resource_dir("templates"),
         algorithm=algorithm, cueing_params=cueing_params, stroke_use=stroke_use, segment_ms=segment_ms, tolerance_counts=tolerance,
-        log=LogRequest(fields, period or 0.05, log_strategy if fields else "none"),
+        log=LogRequest(fields, period or 0.05, log_strategy if fields else "none",
+                       period_given=click.get_current_context().get_parameter_source("log_spec")
+                       != click.core.ParameterSource.DEFAULT),
         bit_run=bits[0], bit_sync=bits[1], sync_period_s=sync_period, baud=baud, name=name, report=report,
         data_strategy=data_strategy, watchdog_s=watchdog_s, servo_path=servo_path,
     )
@@ -264,7 +268,7 @@ def _check_streamed(program: Path, profile: Any) -> int:
     if manifest.get("contour", {}).get("data", {}).get("strategy") != "stream":
         return 0
     records = list(records_from_manifest(manifest, path.parent))
-    problems = check_records(records, profile)
+    problems = check_records(records, profile, manifest)
     data = manifest["contour"]["data"]
     for k, text in problems:
         click.echo(f"{path.parent / data['file']}:{k + 2}: error [feed] record {k}: {text}")

@@ -51,7 +51,6 @@ from yterm_gen.compiler.plan import (
     identity_statements,
     plan_logging,
     plan_sync,
-    stream_line_chars,
 )
 from yterm_gen.compiler.segment import Segmentation, segment_adaptive, segment_fixed
 from yterm_gen.dmc.lint import lint
@@ -116,7 +115,8 @@ class CompileOptions:
     tolerance_counts: float | None = None
     #: A limit other than the aim (the identification aims at 1 count and accepts 8).
     tolerance_limit_counts: float | None = None
-    log: LogRequest = field(default_factory=lambda: LogRequest(("pos", "err", "torque"), 0.15, "auto"))
+    log: LogRequest = field(default_factory=lambda: LogRequest(("pos", "err", "torque"), 0.15, "auto",
+                                                                           period_given=False))
     bit_run: int = 1
     bit_sync: int = 2
     sync_period_s: float = 0.5
@@ -439,8 +439,8 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
             + ("" if opts.tolerance_counts is not None or opts.tolerance_limit_counts is not None
                else f" (the default, {DEFAULT_LIMIT_M * 1e3:g} mm of leg)")
             + (f": streamed at {profile['serial.baud']} baud, segments are at least DT {shortest} "
-               f"({(1 << shortest) * sp * 1000:.0f} ms); a shorter log line (--log err@150ms, or --log none), a "
-               "higher --baud," if strategy == "stream" else f": segments are at least DT {shortest};")
+               f"({(1 << shortest) * sp * 1000:.0f} ms), the shortest whose records the line carries; a higher "
+               "--baud," if strategy == "stream" else f": segments are at least DT {shortest};")
             + f" or --tolerance {math.ceil(seg.worst_deviation)} or more to accept it")
     if findings:
         shown = "; ".join(f"line {f.line}: {f.message}" for f in findings[:3])
@@ -453,9 +453,15 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
                        + hint)
     program_bytes = text.encode("ascii")
     data_csv = _contour_csv(seg, sync, platform) if strategy in ("arrays", "stream") else None
+    if strategy == "arrays":
+        data_arrays, data_elements = 2 + len(platform.card_axes), (2 + len(platform.card_axes)) * seg.count
+    elif strategy == "stream":
+        data_arrays = 3 + len(platform.card_axes)
+        data_elements = data_arrays * built.feed.ring
+    else:
+        data_arrays = data_elements = 0
     budget = _budget(text, lines, profile, seg, log, sync, feeder_time, threads_active, sp, mode, opts,
-                     data_arrays=(2 + len(platform.card_axes)) if strategy == "arrays" else 0, feed=built.feed,
-                     tolerance=tolerance)
+                     data_arrays=data_arrays, data_elements=data_elements, feed=built.feed, tolerance=tolerance)
     budget_text = _budget_text(budget, name)
     manifest = _manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
@@ -471,7 +477,11 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
             "file": f"{name}.contour.csv", "sha256": hashlib.sha256(data_csv.encode("ascii")).hexdigest(),
             "arrays": data_array_names(platform), "count": seg.count})
     if built.feed is not None:
+        from yterm_gen.compiler.stream import ring_names
+
         manifest["contour"]["data"]["feed"] = built.feed.as_dict()
+        manifest["contour"]["data"]["ring"] = {"records": built.feed.ring, "arrays": ring_names(platform.card_axes),
+                                               "line_chars": int(profile["program.line_chars"])}
     side = split_reference(manifest, name)
     header = [f"ytgen {__version__}: {name}.dmc, annotated for review; not for download (comments).",
               f"input {path.name} ({traj.kind}), platform {platform.name}, card {profile.name}",
@@ -489,8 +499,9 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     summary_lines = _summary(path, name, traj, seg, mode, budget, log, opts, platform)
     if strategy == "stream":
         f = built.feed.as_dict()
-        summary_lines.append(f"  streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card, "
-                             f"worst record {f['worst_window_use']:.0%} of its window; file {name}.contour.csv")
+        summary_lines.append(f"  streamed by the host into a ring of {f['ring']} records ({f['slack_s']:.1f} s of contour "
+                             f"at least): {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card, at most "
+                             f"{f['worst_window_use']:.0%} of the line; file {name}.contour.csv")
     report_html = None
     if opts.report and traj.cueing_results is not None:
         from yterm_gen.report import simulate_report
@@ -607,26 +618,33 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
     program with the records for the host (segments long enough for the serial line to carry
     each record in its window, :mod:`yterm_gen.compiler.stream`).
     """
-    from yterm_gen.compiler.stream import plan_feed, stream_dt_min
+    from yterm_gen.compiler.stream import (
+        plan_feed,
+        player_commands,
+        player_lines,
+        ring_names,
+        ring_size,
+        stream_dt_min,
+    )
 
     sp = profile["servo.sample_period"]
     ct = profile["timing.command_time"]
     # Inline: CD, WC and at most a DT change and a sync toggle per segment; the array loop adds the
-    # counter and the jump (DT, CD, WC, OB, YN=YN+1, JP). Streamed, thread 0 only waits.
-    feeder_cmds = {"arrays": 6, "stream": 2}.get(strategy, 4)
+    # counter and the jump (DT, CD, WC, OB, YN=YN+1, JP). Streamed, thread 0 plays the ring: its
+    # loop's statements (compiler.stream.player_lines).
+    names = ring_names(platform.card_axes)
+    if strategy == "stream":
+        feeder_cmds = player_commands(player_lines(names, list(platform.card_axes), 64, 1000, 8, "",
+                                                   int(profile["program.line_chars"])))
+    else:
+        feeder_cmds = {"arrays": 6}.get(strategy, 4)
     feeder_time = feeder_cmds * ct * threads_active
     dt_min = profile["contour.dt_min"]
     while (1 << dt_min) * sp < 2.0 * feeder_time and dt_min < profile["contour.dt_max"]:
         dt_min += 1
-    # A streamed log line the card prints can hold an acknowledgement back (the host waits for it).
-    reply_chars = (stream_line_chars(opts.log.fields, len(opts.log_legs or range(6)), profile)
-                   if opts.log.fields and opts.log.strategy in ("auto", "stream") else 0)
     pad = 0
     if strategy == "stream":
-        dt_min = max(dt_min, stream_dt_min(profile, 40, reply_chars))
-        # The second record must be in before the first ends, sent only once the first is
-        # acknowledged: the contour starts with the longest segment, at rest on its first point.
-        pad = 1 << int(profile["contour.dt_max"])
+        dt_min = max(dt_min, stream_dt_min(profile, len(platform.card_axes)))
 
     def segment(dt_lo: int) -> tuple[Segmentation, str]:
         if opts.segment_ms is not None:
@@ -639,9 +657,6 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
                                  + (", serial line" if strategy == "stream" else "")
                                  + f" and {profile.describe('contour.dt_max')})")
             return segment_fixed(q, exp, pad), f"fixed DT {exp}"
-        if strategy == "stream" and profile["behaviour.dt_applies"] == "play":
-            # A DT sent while a record is buffered would change that record's length: one DT.
-            return segment_fixed(q, dt_lo, pad), f"fixed DT {dt_lo} (behaviour.dt_applies = play)"
         # The segments aim at --tolerance, or by default at 8 counts (as short as the line allows
         # where that is not reached); the default's limit is the bound accepted, not the aim.
         aim = opts.tolerance_counts if opts.tolerance_counts is not None else DEFAULT_AIM_COUNTS
@@ -653,19 +668,18 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
     if strategy == "stream":
         cap = profile["serial.utilisation_max"]
         while True:
-            toggles = {i: st for i, _, st in plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run,
-                                                        opts.bit_sync, profile).toggles}
-            args = [per_axis(platform, profile, row.tolist()) for row in seg.increments]
-            feed = plan_feed(seg.exponents, args, toggles, opts.bit_sync, profile, float(seg.boundaries[-1] * sp),
-                             reply_chars)
+            sync0 = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
+            ring = ring_size(float((1 << int(seg.exponents.min())) * sp), profile,
+                             int(profile["arrays.elements"]), len(names))
+            feed = plan_feed(seg.exponents, _sync_states(seg, sync0), seg.increments,
+                             names, ring, profile)
             if feed.worst_window_use <= cap:
                 break
             if dt_min >= profile["contour.dt_max"] or opts.segment_ms is not None:
-                raise FitError(f"the streamed contour does not fit the serial line: record {feed.worst_record} needs "
-                               f"{feed.worst_window_use:.0%} of its window at {profile['serial.baud']} baud "
-                               f"(cap {cap:.0%}, {profile.describe('serial.baud')})"
-                               + (f", {reply_chars} characters of it waiting behind a log line" if reply_chars else "")
-                               + "; a shorter log line (--log err@200ms, or none), a higher --baud, or --segment-ms")
+                raise FitError(f"the streamed contour does not fit the serial line: records from {feed.worst_record} "
+                               f"need {feed.worst_window_use:.0%} of it at {profile['serial.baud']} baud "
+                               f"(cap {cap:.0%}, {profile.describe('serial.baud')}); a higher --baud, "
+                               "or longer segments (--segment-ms)")
             dt_min += 1
             seg, mode = segment(dt_min)
     _check_contour(path, seg, platform, profile, sp)
@@ -681,6 +695,9 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
     log_s = contour_s + (0.2 if opts.log.strategy == "record" else 2.0 * lead["time_s"] + 2.0)
     log = plan_logging(opts.log, [platform.card_axes[i - 1] for i in legs], log_s, profile, legs,
                        reserved_cps=feed.acks_per_s if feed is not None else 0.0)
+    if feed is not None and len(names) * feed.ring + log.elements > profile["arrays.elements"]:
+        raise FitError(f"the streamed contour's ring ({len(names)} arrays of {feed.ring}) and the log's arrays "
+                       f"({log.elements} elements) do not fit {profile.describe('arrays.elements')}; --log stream")
     sync = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
     program = "inline" if strategy == "auto" else strategy
     if program == "arrays":
@@ -697,7 +714,8 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
             raise FitError(f"the array loop needs segments of at least {2000 * loop_time:.0f} ms, longer than the "
                            f"shortest here ({shortest * 1000:.0f} ms); a larger --tolerance")
     text, lines, version, findings = _build_program(templates, name, platform, profile, gains, seg, sync, log, lead,
-                                                    neutral, first, tl, tl_note, opts, contour_s, program)
+                                                    neutral, first, tl, tl_note, opts, contour_s, program,
+                                                    feed.ring if feed is not None else 0)
     return _Built(program, seg, mode, sync, log, lead, neutral, text, lines, version, findings, feeder_time, feed, pad)
 
 
@@ -783,13 +801,19 @@ def data_array_names(platform: Platform) -> list[str]:
     return ["QT", "QS"] + [f"Q{a}" for a in platform.card_axes]
 
 
-def _contour_csv(seg: Segmentation, sync: SyncPlan, platform: Platform) -> str:
+def _sync_states(seg: Segmentation, sync: SyncPlan) -> NDArray[np.int64]:
+    """The sync bit's state during each segment (it starts low)."""
     state = np.zeros(seg.count, dtype=np.int64)
     cur = 0
     toggles = {i: st for i, _, st in sync.toggles}
     for i in range(seg.count):
         cur = toggles.get(i, cur)
         state[i] = cur
+    return state
+
+
+def _contour_csv(seg: Segmentation, sync: SyncPlan, platform: Platform) -> str:
+    state = _sync_states(seg, sync)
     names = data_array_names(platform)
     rows = np.column_stack([seg.exponents, state, seg.increments])
     return ",".join(names) + "\n" + "".join(",".join(str(int(v)) for v in r) + "\n" for r in rows)
@@ -798,7 +822,7 @@ def _contour_csv(seg: Segmentation, sync: SyncPlan, platform: Platform) -> str:
 def _build_program(templates: dict[str, str], name: str, platform: Platform, profile: CardProfile, gains: Gains,
                    seg: Segmentation, sync: SyncPlan, log: LogPlan, lead: dict[str, Any], neutral: NDArray[np.int64],
                    first: NDArray[np.int64], tl: float, tl_note: str, opts: CompileOptions, contour_s: float,
-                   strategy: str) -> tuple[str, list[Line], int, list[Any]]:
+                   strategy: str, ring: int = 0) -> tuple[str, list[Line], int, list[Any]]:
     values = _template_values(name, platform, profile, gains, seg, sync, log, lead, neutral, first, tl, tl_note,
                               opts, contour_s)
     if not profile["behaviour.st_ends_contour"]:
@@ -829,24 +853,27 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
             Line("YN=YN+1;JP #PLAY,YN<YK"),
         ]
     if strategy == "stream":
-        if "{{feed_check}}" not in templates["handlers.dmc"]:
-            raise FitError("handlers.dmc must place {{feed_check}} in the watchdog loop for a streamed contour")
+        from yterm_gen.compiler.stream import player_handlers, player_lines, player_setup, ring_names
+
+        if "{{feed_handler}}" not in templates["handlers.dmc"]:
+            raise FitError("handlers.dmc must place {{feed_handler}} for a streamed contour")
         if "{{data_check}}" not in templates["main.dmc"]:
             raise FitError("main.dmc must place {{data_check}} before the watchdog starts for a streamed contour")
-        # Defined before the watchdog thread reads them (an undefined variable is a command error).
-        values["data_check"] = [Line("YFS=0;YFE=0;YFT=0;YC0=0", "the streamed contour's feed state: feeding, "
-                                     "ended, contour ticks covered, start")]
-        values["contour"] = [
-            Line('MG {^13}{^10}"YTGEN FEED"', f"{seg.count} segments streamed by the host (ytgen run) from here: each record is "
-                 "CD ...;YFT=<ticks of contour time it covers>, the first also YC0=TIME;YFS=1"),
-            Line("#FEED"),
-            Line("WT 10"),
-            Line("JP #FEED,YFE=0", "the host sets YFS=0;YFE=1 once the last record is in"),
-        ]
-        values["feed_check"] = [Line("JP #YFLATE,(YFS=1)&((TIME-YC0)>YFT)",
-                                     "the contour has played every record the host sent: the feed fell behind")]
-        values["feed_handler"] = [Line("#YFLATE"), Line('MG {^13}{^10}"YTGEN FEED LATE"," ",TIME{F10.0}'), Line("HX 0"),
-                                  Line("XQ #YSTOP,0"), Line("EN")]
+        if profile["behaviour.da_undefined"] != "accepted":
+            raise FitError("the streamed contour's ring frees its arrays first, which this card profile says the card "
+                           f"refuses for arrays that do not exist ({profile.describe('behaviour.da_undefined')})")
+        names = ring_names(platform.card_axes)
+        setup = pack(player_setup(names, ring), profile["program.line_chars"])
+        setup[0] = Line(setup[0].code, f"the ring of {ring} records the host fills (compiler.stream): DT, sync, "
+                        "each leg's increment, the record's check")
+        values["data_check"] = [*setup, Line('MG {^13}{^10}"YTGEN FEED"', f"the host fills the ring from here; "
+                                             f"{seg.count} records in all")]
+        cd_args = per_axis(platform, profile, [f"YG{a}" for a in platform.card_axes])
+        player = player_lines(names, list(platform.card_axes), ring, seg.count, sync.bit_sync, cd_args,
+                              profile["program.line_chars"])
+        player[0] = Line(player[0].code, f"{seg.count} segments from the ring, one per turn")
+        values["contour"] = player
+        values["feed_handler"] = player_handlers()
     lines = _assemble(templates, values, log, opts)
     text0 = card_text(lines)
     version = int(hashlib.sha256(text0.encode("ascii")).hexdigest()[:7], 16)
@@ -1089,7 +1116,8 @@ def _assemble(templates: dict[str, str], values: dict[str, Any], log: LogPlan, o
 
 def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentation, log: LogPlan, sync: SyncPlan,
             feeder_time: float, threads: int, sp: float, mode: str, opts: CompileOptions,
-            data_arrays: int = 0, feed: Any = None, tolerance: float | None = None) -> dict[str, Any]:
+            data_arrays: int = 0, data_elements: int = 0, feed: Any = None,
+            tolerance: float | None = None) -> dict[str, Any]:
     from yterm_gen.dmc import parse_program
 
     prog = parse_program(text)
@@ -1110,7 +1138,7 @@ def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentatio
          "program.label_chars"),
         ("variables", len(variables), profile["program.variables"], "program.variables"),
         ("arrays", len(log.arrays) + data_arrays, profile["arrays.count"], "arrays.count"),
-        ("array elements", log.elements + data_arrays * seg.count, profile["arrays.elements"], "arrays.elements"),
+        ("array elements", log.elements + data_elements, profile["arrays.elements"], "arrays.elements"),
         ("threads", threads, profile["program.threads"], "program.threads"),
         ("digital outputs (highest bit)", max(sync.bit_run, sync.bit_sync), profile["io.outputs"], "io.outputs"),
         ("largest CD increment (counts)", int(np.abs(seg.increments).max()), profile["contour.increment_max"],
@@ -1123,7 +1151,8 @@ def _budget(text: str, lines: list[Line], profile: CardProfile, seg: Segmentatio
         cap = profile["serial.utilisation_max"]
         rows += [("serial feed to the card (chars/s)", round(feed.chars_per_s, 1),
                   round(profile.chars_per_second * cap, 1), "serial.baud"),
-                 ("feed: worst record's window use", round(feed.worst_window_use, 3), cap, "behaviour.contour_full")]
+                 ("feed: worst half ring's line use", round(feed.worst_window_use, 3), cap,
+                  "serial.utilisation_max")]
     return {
         "rows": [{"resource": r, "used": u, "limit": lim, "use": (u / lim if lim else 0.0),
                   "status": profile.limit(key).status, "key": key} for r, u, lim, key in rows],
@@ -1163,11 +1192,11 @@ def _budget_text(budget: dict[str, Any], name: str) -> str:
             f"logging: {budget['log']['strategy']}: {budget['log']['reason']}"]
     if budget.get("feed"):
         f = budget["feed"]
-        out.append(f"contour streamed by the host: {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card "
-                   f"(lines up to {f['longest_line']} characters), {f['ack_chars_per_s']:.0f} chars/s of "
-                   f"acknowledgements back; the worst record needs {f['worst_window_use']:.0%} of its window "
-                   f"(record {f['worst_record']}, a card that {'waits' if f['window'] == 'wait' else 'refuses'} when "
-                   f"its buffer is full); shortest DT {f['shortest_dt']}")
+        out.append(f"contour streamed by the host into a ring of {f['ring']} records on the card ({f['slack_s']:.2f} s of "
+                   f"contour at least): {f['records']} records, {f['chars_per_s']:.0f} chars/s to the card (lines up "
+                   f"to {f['longest_line']} characters), {f['ack_chars_per_s']:.0f} chars/s of acknowledgements back; "
+                   f"the busiest half ring needs {f['worst_window_use']:.0%} of the line (from record "
+                   f"{f['worst_record']}); shortest DT {f['shortest_dt']}")
     out += [f"  not chosen: {r}" for r in budget["log"]["rejected"]]
     return "\n".join(out) + "\n"
 

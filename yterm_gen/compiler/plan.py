@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,9 @@ class LogRequest:
     fields: tuple[str, ...]
     period_s: float
     strategy: str
+    #: False for the default log: its period may be lengthened (to the next 10 ms, at most
+    #: doubled) where a streamed log does not fit beside the contour feed at the default.
+    period_given: bool = True
 
 
 @dataclass(frozen=True)
@@ -201,6 +204,13 @@ def plan_logging(req: LogRequest, axes: list[str], duration_s: float, profile: C
                  and n_sig * rec_samples <= profile["arrays.elements"])
     record_why = (f"record: {n_sig} signals against {profile.describe('arrays.record_arrays')} arrays per record")
 
+    if not stream_ok and not req.period_given and "stream" in order and budget > 0:
+        longer = math.ceil(shortest_stream * 100.0 - 1e-9) / 100.0
+        if longer <= 2.0 * req.period_s:
+            plan = plan_logging(LogRequest(req.fields, longer, req.strategy), axes, duration_s, profile, legs,
+                                reserved_cps)
+            return replace(plan, reason=f"{plan.reason} (the default period, {req.period_s * 1000:.0f} ms, "
+                           f"lengthened to {longer * 1000:.0f} ms to fit beside the contour feed)")
     for strategy in order:
         if strategy == "stream":
             if stream_ok:

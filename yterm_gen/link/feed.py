@@ -1,35 +1,32 @@
-"""The host's contour feeder for a streamed program (``ytgen compile --data stream``).
+"""The host's side of a streamed program (``ytgen compile --data stream``): it keeps the card's
+ring of records full (:mod:`yterm_gen.compiler.stream`).
 
-The resident program prints ``YTGEN FEED`` once it is in contour mode at the first point; from
-then the host sends one record per command line (the lines of
-:mod:`yterm_gen.compiler.stream`) and ends with ``YFS=0;YFE=1``.
+The resident program prints ``YTGEN FEED`` once it has made the ring (before the lift); from
+then the host writes each record's lines (assignments to its slot, then ``YRW=k+1``) as soon as
+the ring has a free slot, and reads the card's own counter of records played (``MG YRP, YRW``)
+a few times a ring to learn which slots are free. Thread 0 plays the ring; the host never sends
+contour commands itself.
 
-**Pacing** follows the card, not a clock: a record is sent as soon as the previous one has been
-acknowledged. A card that holds its reply while its buffer is full (``behaviour.contour_full =
-wait``) acknowledges a record when it takes it, so the host is always exactly one record ahead
-of the buffer; a card that refuses (``?``) is asked again, a few milliseconds later, until it
-takes the record. Either way a record is never lost or sent twice, and nothing depends on which
-answer the card gives.
+**Exactly once.** A line the card refuses (``?``) is written again whole, every value of the
+record (assignments are idempotent); a record refused three times stops the run. The card's
+``YRW`` is compared with what the host wrote at every poll and set again when they differ (a
+digit changed on the line). Which record plays is decided by the card's counter alone, and each
+record's check makes the card refuse, through the controlled stop, a record that is not the one
+written.
 
-**Margin.** Record ``k`` must be in the card before segment ``k - 1`` ends. The contour's start
-is estimated from the acknowledgements themselves (a record can be taken no earlier than the
-segment before it starts, so ``ack_k - start_{k-1}`` bounds the start from above; the smallest
-over the last records follows the card's clock without drifting), and each record's margin is
-``start_k - arrival_k``, its arrival being when it was sent plus its line time: how long before
-the card would have run dry it was there. (Its acknowledgement may come later, behind a log
-line the card is printing; the compiler plans for that wait.) A record that arrives after its
-deadline means the card starved (it held position, or raised error 42): that is a fault, and
-the run takes its controlled stop. The card's own watchdog catches the same from its
-side (``YFT``), also when the host is gone.
+**Margins in card time.** At each poll the host knows the record playing (``YRP - 1``) and the
+records written: the margin is the contour time from the end of the one playing to the start of
+the last one written, when the card would need a record it does not have. It is counted in the
+card's own segments, so it holds at any speed of the card (an emulator's ``--speed``) and agrees
+with what the card sees; the host's clock only paces the polls and the heartbeat. If the ring
+does run dry, the card's player stops by itself (``YTGEN FEED LATE``) before its data runs out.
 
 A live source (a real-time cueing input) drives the feeder the same way: any iterator of
-:class:`Record` works; the records' durations are what the margins are measured against.
+:class:`Record` works.
 """
 
 from __future__ import annotations
 
-import time
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,44 +34,54 @@ from typing import Any
 
 from yterm_gen.errors import InputError, YtgenError
 
+#: Times a record is written again after the card refused one of its lines, before the run stops.
+REWRITES_MAX = 3
+
 
 @dataclass(frozen=True)
 class Record:
-    """One contour record as the host sends it: its line and its duration [s]."""
+    """One contour record as the host writes it: its lines, the lines that write every value
+    of it (after a refusal), and its duration on the card [s]."""
 
-    line: str
+    lines: tuple[str, ...]
+    full: tuple[str, ...]
     duration_s: float
 
 
 class FeedError(YtgenError):
-    """The feed fell behind the card (a record taken after its deadline) or the card would not take it."""
+    """The card would not take a record, or its counters say something the host did not write."""
 
 
 @dataclass
 class FeedResult:
-    """What the feed measured."""
+    """What the feed measured: one row per poll of the card's counters."""
 
     records: int = 0
-    margins_s: list[float] = field(default_factory=list)
-    ack_s: list[float] = field(default_factory=list)
+    ring: int = 0
+    polls: list[tuple[float, int, int, float | None]] = field(default_factory=list)
     retries: int = 0
+    corrections: int = 0
     late: int = 0
+
+    @property
+    def margins_s(self) -> list[float]:
+        return [m for *_, m in self.polls if m is not None]
 
     def summary(self) -> dict[str, Any]:
         import numpy as np
 
-        m = np.array(self.margins_s[1:]) if len(self.margins_s) > 1 else np.zeros(0)
-        return {"records": self.records, "retries": self.retries, "late": self.late,
+        m = np.array(self.margins_s)
+        return {"records": self.records, "ring": self.ring, "polls": len(self.polls), "retries": self.retries,
+                "corrections": self.corrections, "late": self.late,
                 "margin_min_s": float(m.min()) if m.size else None,
                 "margin_p01_s": float(np.percentile(m, 1)) if m.size else None,
                 "margin_median_s": float(np.median(m)) if m.size else None}
 
     def csv(self) -> str:
-        """``feed.csv``: each record's acknowledgement time (from the first) and margin."""
-        t0 = self.ack_s[0] if self.ack_s else 0.0
-        rows = "".join(f"{k},{a - t0:.4f},{m:.4f}\n" for k, (a, m) in enumerate(zip(self.ack_s, self.margins_s,
-                                                                                       strict=True)))
-        return "record (1),ack time (s),margin (s)\n" + rows
+        """``feed.csv``: each poll's host time (from the first), the card's counters, the margin."""
+        t0 = self.polls[0][0] if self.polls else 0.0
+        rows = "".join(f"{t - t0:.4f},{p},{w},{'' if m is None else f'{m:.4f}'}\n" for t, p, w, m in self.polls)
+        return "time (s),played (1),written (1),margin (s)\n" + rows
 
 
 def records_from_manifest(manifest: dict[str, Any], folder: Path) -> Iterator[Record]:
@@ -102,163 +109,194 @@ def records_from_manifest(manifest: dict[str, Any], folder: Path) -> Iterator[Re
         raise InputError(f"{path}: the streamed program's contour file is missing") from None
     if hashlib.sha256(raw).hexdigest() != data["sha256"]:
         raise InputError(f"{path}: does not match its manifest (sha256 differs); recompile")
+    if "ring" not in data:
+        raise InputError(f"{path}: compiled by a ytgen that fed the contour without a ring; recompile")
     return _records(raw.decode("ascii"), manifest)
 
 
 def _records(text: str, manifest: dict[str, Any]) -> Iterator[Record]:
-    """The records of a contour file, as the compiler planned them (:func:`feed_lines`)."""
+    """The records of a contour file, as the compiler planned them (:func:`feed_records`)."""
     import numpy as np
 
-    from yterm_gen.compiler.stream import feed_lines
+    from yterm_gen.compiler.stream import feed_records, record_lines
     from yterm_gen.link.upload import parse_contour_data
 
     _, cols = parse_contour_data(text)
-    exponents, states, increments = np.asarray(cols[0]), cols[1], cols[2:]
-    legs = manifest["platform"]["card_axes"]
-    # The card's axis order is alphabetical; CD takes each leg's increment at its axis.
-    position = {a: "ABCDEFGH".index(a) for a in legs}
-    args = []
-    for k in range(exponents.size):
-        fields = [""] * (max(position.values()) + 1)
-        for leg, axis in enumerate(legs):
-            fields[position[axis]] = str(increments[leg][k])
-        args.append(",".join(fields))
-    # A sync toggle planned at a segment: where the state changes (it starts low).
-    toggles = {k: st for k, st in enumerate(states) if st != (states[k - 1] if k else 0)}
-    lines = feed_lines(exponents, args, toggles, int(manifest["sync"]["bit_sync"]),
-                       float(manifest["card_profile"]["time_ticks_per_sample"]))
+    exponents, states = np.asarray(cols[0], dtype=np.int64), np.asarray(cols[1], dtype=np.int64)
+    increments = np.asarray(cols[2:], dtype=np.int64).T
+    ring = manifest["contour"]["data"]["ring"]
+    names, size = list(ring["arrays"]), int(ring["records"])
+    chars = int(ring["line_chars"])
     sp = float(manifest["card_profile"]["sample_period_s"])
-    return iter([Record(line, (1 << int(e)) * sp) for line, e in zip(lines, exponents, strict=True)])
+    lines = feed_records(exponents, states, increments, names, size, chars)
+    for k, ls in enumerate(lines):
+        full = record_lines(k, size, int(exponents[k]), int(states[k]), [int(v) for v in increments[k]], names,
+                            chars)
+        yield Record(tuple(ls), tuple(full), (1 << int(exponents[k])) * sp)
 
 
 class Feeder:
-    """Send records at the pace the card takes them, measuring each one's margin.
+    """Keep the card's ring full, measuring the margin at every poll.
 
     Parameters
     ----------
     client : CardClient
         The open link (its unsolicited output keeps going to the run's capture).
     heartbeat : str
-        The watchdog renewal (``YHB=n``), added to a record's line every ``heartbeat_s``.
+        The watchdog renewal (``YHB=n``), added to a line every ``heartbeat_s``.
     clock : callable
         Host time [s] (the emulated card's clock in virtual-time tests).
     faulted : callable
-        True once the card has reported a fault (the feed stops at once).
+        The card's fault message once it has reported one (the feed stops at once), else None.
+    ring : int
+        Records the card's ring holds.
+    poll_s : float
+        Host seconds between polls of the card's counters while the ring is full.
     progress : callable, optional
-        Called with the contour time fed so far [s].
+        Called with the contour time written so far [s].
     stall : callable, optional
-        Fault injection for tests: called with the record index before it is sent.
-    retry_s : float
-        Pause before asking a refusing card again.
-    wait : callable, optional
-        How to pause (``time.sleep`` by default).
-    char_time_s : float
-        Line time of one character [s] (10 bits at the baud rate).
+        Fault injection for tests: called with the record index before it is written.
     """
 
-    def __init__(self, client: Any, heartbeat: str, clock: Callable[[], float], faulted: Callable[[], bool],
-                 progress: Callable[[float], None] | None = None, stall: Callable[[int], None] | None = None,
-                 heartbeat_s: float = 0.2, retry_s: float = 0.005, wait: Callable[[float], None] | None = None,
-                 char_time_s: float = 10.0 / 19200) -> None:
+    def __init__(self, client: Any, heartbeat: str, clock: Callable[[], float], faulted: Callable[[], str | None],
+                 ring: int, poll_s: float, progress: Callable[[float], None] | None = None,
+                 stall: Callable[[int], None] | None = None, heartbeat_s: float = 0.2) -> None:
         self.client = client
         self.heartbeat = heartbeat
         self.heartbeat_s = heartbeat_s
         self.clock = clock
         self.faulted = faulted
+        self.ring = ring
+        self.poll_s = poll_s
         self.progress = progress
         self.stall = stall
-        self.retry_s = retry_s
-        self.wait = wait or time.sleep
-        self.char_time_s = char_time_s
-        self.result = FeedResult()
+        self.result = FeedResult(ring=ring)
+        self._beat = -1e9
 
-    def run(self, records: Iterable[Record]) -> FeedResult:
-        """Feed every record, then end the feed (``YFS=0;YFE=1``); raises :class:`FeedError` on a
-        late record and stops at once (returning what was fed) when the card reports a fault."""
+    def _line(self, line: str) -> str:
+        """The line with the heartbeat added when one is due."""
+        if self.clock() - self._beat >= self.heartbeat_s:
+            self._beat = self.clock()
+            return line + ";" + self.heartbeat
+        return line
+
+    def _write(self, k: int, rec: Record) -> None:
         from yterm_gen.link.client import CardCommandError
 
+        lines = rec.lines
+        for attempt in range(REWRITES_MAX + 1):
+            try:
+                for line in lines:
+                    self.client.send(self._line(line))
+                return
+            except CardCommandError as exc:
+                if attempt == REWRITES_MAX:
+                    raise FeedError(f"the card refused record {k} {REWRITES_MAX + 1} times (TC {exc.code} "
+                                    f"{exc.text}): stopping") from None
+                self.result.retries += 1
+                lines = rec.full  # every value again: the refused line may have set some of them
+                if self.faulted():
+                    return
+
+    def _poll(self, ends: list[float]) -> int:
+        """Read the card's counters; record the margin; return the records played."""
+        reply = self.client.send(self._line('MG YRP{F6.0}," ",YRW{F6.0}'))
+        try:
+            played, written = (int(float(v)) for v in " ".join(reply).split())
+        except ValueError:
+            raise FeedError(f"the card's ring counters read {reply!r}, not two numbers") from None
+        n = self.result.records
+        if written != n:
+            # A digit changed on the line in YRW=...: say again what was written.
+            self.result.corrections += 1
+            self.client.send(self._line(f"YRW={n}"))
+        if played > n:
+            raise FeedError(f"the card reports {played} records played of {n} written: stopping")
+        margin = (ends[n - 2] if n >= 2 else 0.0) - ends[played - 1] if played >= 1 else None
+        self.result.polls.append((self.clock(), played, written, margin))
+        return played
+
+    def run(self, records: Iterable[Record]) -> FeedResult:
+        """Write every record as the ring frees; raises :class:`FeedError` when the card will not
+        take one, and stops at once (returning what was written) when the card reports a fault."""
         res = self.result
-        starts = 0.0          # contour time at the start of the current record [s]
-        prev_duration = 0.0
-        anchors: deque[float] = deque(maxlen=64)
-        beat = -1e9
+        ends: list[float] = []
+        played = 0
+        last_poll = -1e9
         for k, rec in enumerate(records):
+            while k >= played + self.ring:  # the ring is full: wait for the card to play a slot
+                if self.faulted():
+                    return res
+                if self.clock() - last_poll >= self.poll_s:
+                    played = self._poll(ends)
+                    last_poll = self.clock()
+                elif self.clock() - self._beat >= self.heartbeat_s:
+                    self.client.send(self._line(self.heartbeat).removesuffix(";" + self.heartbeat))
+                else:
+                    self.client.poll(0.0)  # the card's output goes to the capture meanwhile
             if self.faulted():
                 return res
             if self.stall is not None:
                 self.stall(k)
-            line = rec.line
-            if self.clock() - beat >= self.heartbeat_s:
-                line += ";" + self.heartbeat
-                beat = self.clock()
-            # The first record has no deadline yet: it starts the contour when taken.
-            give_up = (min(anchors) + starts if k else self.clock()) + 2.0
-            while True:
-                arrival = self.clock() + (len(line) + 1) * self.char_time_s
-                try:
-                    self.client.send(line)
-                    break
-                except CardCommandError:
-                    # A card that refuses a record while its buffer is full: ask again shortly.
-                    res.retries += 1
-                    if self.faulted():
-                        return res
-                    self.wait(self.retry_s)
-                    if self.clock() > give_up:
-                        raise FeedError(f"the card has not taken record {k} for 2 s past its deadline") from None
-            ack = self.clock()
-            # Record k can be taken no earlier than record k-1 started playing.
-            if k == 0:
-                anchors.append(ack)
-            else:
-                anchors.append(ack - (starts - prev_duration))
-            t0 = min(anchors)
-            margin = (t0 + starts) - arrival if k else prev_duration
+            self._write(k, rec)
+            ends.append((ends[-1] if ends else 0.0) + rec.duration_s)
             res.records += 1
-            res.ack_s.append(ack)
-            res.margins_s.append(margin)
-            if k and margin < 0.0:
-                res.late += 1
-                raise FeedError(f"record {k} was taken {-margin * 1000:.1f} ms after the card ran out of contour data "
-                                "(it held position or stopped): the feed fell behind")
-            starts += rec.duration_s
-            prev_duration = rec.duration_s
             if self.progress is not None:
-                self.progress(starts)
-        if not self.faulted():
-            self.client.send("YFS=0;YFE=1;" + self.heartbeat)
+                self.progress(ends[-1])
+        if res.records and not self.faulted():
+            self._poll(ends)
         return res
 
 
-def check_records(records: Iterable[Record], profile: Any) -> list[tuple[int, str]]:
-    """What is wrong with a streamed contour's records (``ytgen check``): each line must parse
-    as card commands, keep within the card's line length, use a DT in range and increments
-    within the ``CD`` range, and cover ever more contour time. Returns (record, problem) pairs."""
+def check_records(records: Iterable[Record], profile: Any, manifest: dict[str, Any]) -> list[tuple[int, str]]:
+    """What is wrong with a streamed contour's records (``ytgen check``): each line must keep
+    within the card's line length and parse as assignments to the ring's slot of its record, with
+    a DT in range, increments within the ``CD`` range and the record's check, then the count of
+    records written. Returns (record, problem) pairs."""
+    from yterm_gen.compiler.stream import record_check
     from yterm_gen.dmc.parse import ParseError, parse_statement, split_top
 
+    ring = manifest["contour"]["data"]["ring"]
+    size, names = int(ring["records"]), list(ring["arrays"])
     problems: list[tuple[int, str]] = []
-    covered = -1
+    held: dict[int, dict[str, int]] = {}  # what each slot holds, from the records before
     for k, rec in enumerate(records):
-        if len(rec.line) > profile["program.line_chars"]:
-            problems.append((k, f"{len(rec.line)} characters; the card takes {profile['program.line_chars']}"))
-        for part in split_top(rec.line, ";"):
-            try:
-                stmt = parse_statement(part, 0)
-            except ParseError as exc:
-                problems.append((k, f"{part!r} does not parse ({exc})"))
-                continue
-            if stmt.name == "DT":
-                exp = int(stmt.args)
-                if not profile["contour.dt_min"] <= exp <= profile["contour.dt_max"]:
-                    problems.append((k, (f"DT {exp} outside {profile.describe('contour.dt_min')}.."
-                                         f"{profile['contour.dt_max']}")))
-            elif stmt.name == "CD":
-                values = [int(v) for v in stmt.args.split(",") if v.strip()]
-                if any(abs(v) > profile["contour.increment_max"] for v in values):
-                    problems.append((k, f"CD increment beyond {profile.describe('contour.increment_max')}"))
-            elif part.startswith("YFT="):
-                value = int(part[4:])
-                if value <= covered:
-                    problems.append((k, f"YFT {value} does not advance (previous {covered})"))
-                covered = value
+        written: dict[str, int] = {}
+        counter = None
+        for line in rec.full:
+            if len(line) > profile["program.line_chars"]:
+                problems.append((k, f"{len(line)} characters; the card takes {profile['program.line_chars']}"))
+            for part in split_top(line, ";"):
+                try:
+                    stmt = parse_statement(part, 0)
+                except ParseError as exc:
+                    problems.append((k, f"{part!r} does not parse ({exc})"))
+                    continue
+                if stmt.kind == "assign" and stmt.name == "YRW":
+                    counter = int(stmt.args)
+                elif stmt.kind == "assign" and stmt.name in names and stmt.index == str(k % size):
+                    written[stmt.name] = int(stmt.args)
+                else:
+                    problems.append((k, f"{part!r} is not an assignment to slot {k % size} of the ring"))
+        if counter != k + 1:
+            problems.append((k, f"the count of records written is {counter}, not {k + 1}"))
+        if set(written) != set(names):
+            problems.append((k, "writes " + ", ".join(sorted(written)) + " of " + ", ".join(names)))
+            continue
+        exp, state, legs = written[names[0]], written[names[1]], [written[n] for n in names[2:-1]]
+        if not profile["contour.dt_min"] <= exp <= profile["contour.dt_max"]:
+            problems.append((k, f"DT {exp} outside {profile.describe('contour.dt_min')}..{profile['contour.dt_max']}"))
+        if state not in (0, 1):
+            problems.append((k, f"sync state {state}, not 0 or 1"))
+        if any(abs(v) > profile["contour.increment_max"] for v in legs):
+            problems.append((k, f"CD increment beyond {profile.describe('contour.increment_max')}"))
+        if written[names[-1]] != record_check(k, exp, state, legs):
+            problems.append((k, f"check {written[names[-1]]}, the record's values give {record_check(k, exp, state, legs)}"))
+        # The lines the host writes in the ring's later turns leave out what the slot holds already.
+        sent = {part.split("[", 1)[0] for line in rec.lines for part in split_top(line, ";")}
+        before = held.get(k % size, {})
+        for n in names:
+            if n not in sent and before.get(n) != written[n]:
+                problems.append((k, f"leaves {n} out although its slot holds {before.get(n)}, not {written[n]}"))
+        held[k % size] = written
     return problems

@@ -36,7 +36,7 @@ from yterm_gen.link.upload import away_from_park, program_lines, verify
 
 #: What the card prints when it detects a fault; its own stop follows.
 FAULT_MESSAGES = ("YTGEN POSERR", "YTGEN LIMIT", "YTGEN CMDERR", "YTGEN WATCHDOG", "YTGEN HOME FAILED",
-                  "YTGEN FEED LATE")
+                  "YTGEN FEED LATE", "YTGEN FEED BAD")
 #: Refusals before anything moved.
 REFUSALS = ("YTGEN NOT HOMED", "YTGEN NO SERVO", "YTGEN NO CONTOUR DATA")
 #: How the card's stop ends: parked (motors off on the stops), holding (servos on), or nothing held.
@@ -132,7 +132,8 @@ def _stop_unless_reset(client: CardClient, manifest: dict[str, Any], capture: Lo
 
 
 class FeedLate(RunError):
-    """A streamed contour's feed fell behind the card (``result``: what the feed measured)."""
+    """The card would not take a streamed contour's record, or its ring counters disagree with
+    the host's (``result``: what the feed measured)."""
 
     def __init__(self, message: str, result: Any) -> None:
         super().__init__(message)
@@ -357,8 +358,7 @@ TIME_MAX = 2**31 - 1
 def check_clock(card_clock: CardClock, manifest: dict[str, Any]) -> None:
     """Refuse a run that could see the card's ``TIME`` roll over (the clock's first reading).
 
-    The log's time (``TIME-YT0``) and a streamed contour's feed check (``TIME-YC0``) assume that
-    TIME does not roll over during the run; a card powered for about 24 days would. The margin is
+    The log's time (``TIME-YT0``) assumes that TIME does not roll over during the run; a card powered for about 24 days would. The margin is
     twice the run's expected length plus an hour.
     """
     ticks_per_s = card_clock.ticks_per_s
@@ -517,14 +517,9 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     record["stop"] = host_stop(client, manifest, capture, record, clock)
                     break
                 if records is not None and feed is None and "YTGEN FEED" in joined:
-                    card_clock.read()  # the card's rate over the lift and the lead-in
+                    card_clock.read()  # the card's rate since the first reading: it paces the polls
                     record["card_seconds_per_host_second"] = round(card_clock.ratio, 4)
-                    if abs(card_clock.ratio - 1.0) > 0.02:
-                        record.setdefault("warnings", []).append(
-                            f"the card runs {card_clock.ratio:.3g} of its seconds per host second (an emulator's "
-                            "--speed): the feed's margins are measured in host seconds and do not hold at that "
-                            "speed; stream at the card's real speed")
-                    feed = _feed(client, records, heartbeat, capture, clock, feed_stall, feeders,
+                    feed = _feed(client, records, manifest, heartbeat, capture, clock, card_clock, feed_stall, feeders,
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
                     beat = clock()
                     continue
@@ -548,7 +543,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
         except FeedLate as exc:
             record["errors"].append(str(exc))
             feed = exc.result
-            status = _stop_unless_reset(client, manifest, capture, record, clock, card_clock, "fault: feed late")
+            status = _stop_unless_reset(client, manifest, capture, record, clock, card_clock, "fault: feed")
         except KeyboardInterrupt as exc:
             record["signal"] = exc.name if isinstance(exc, Interrupted) else "SIGINT"
             status = "interrupted"
@@ -614,31 +609,38 @@ def read_back(client: CardClient, result: dict[str, Any], clock: Callable[[], fl
     record["readback_s"] = round(clock() - t0, 3)
 
 
-def _feed(client: CardClient, records: Any, heartbeat: str, capture: LogCapture, clock: Callable[[], float],
-          stall: Callable[[int], None] | None, feeders: list[Any],
-          progress: Callable[[float], None] | None) -> Any:
-    """Feed a streamed contour; a late record raises :class:`FeedLate` (the caller takes the one
-    stop). The feeder goes into ``feeders`` first, so that what it fed is kept however the feed
-    ends (a signal, a link error).
+def _feed(client: CardClient, records: Any, manifest: dict[str, Any], heartbeat: str, capture: LogCapture,
+          clock: Callable[[], float], card_clock: CardClock, stall: Callable[[int], None] | None,
+          feeders: list[Any], progress: Callable[[float], None] | None) -> Any:
+    """Keep a streamed contour's ring full; a record the card will not take raises
+    :class:`FeedLate` (the caller takes the one stop). The feeder goes into ``feeders`` first,
+    so that what it fed is kept however the feed ends (a signal, a link error).
 
-    The feeder's margins are in host seconds, which are the card's at its real speed (a real
-    card runs at the host's rate to its crystal's ppm); the run record says when the card runs at
-    another rate (an emulator's --speed). A character takes 10 bits at the port's baud rate.
+    The margins count the card's segments (:mod:`yterm_gen.link.feed`); only the polls' pace is
+    in host seconds, from the card's rate (an emulator's --speed runs more card seconds per host
+    second): four polls a ring of the card's contour time.
     """
+    from yterm_gen.compiler.stream import POLLS_PER_RING
     from yterm_gen.link.feed import Feeder, FeedError
 
     seen = len(capture.lines)
 
-    def faulted() -> bool:
-        return any(m in line for _, line in capture.lines[seen:] for m in FAULT_MESSAGES)
+    def faulted() -> str | None:
+        return next((m for _, line in capture.lines[seen:] for m in FAULT_MESSAGES if m in line), None)
 
-    baud = getattr(getattr(client, "_io", None), "baudrate", None) or 19200
-    feeder = Feeder(client, heartbeat, clock, faulted, progress=progress, stall=stall, char_time_s=10.0 / baud)
+    data = manifest["contour"]["data"]
+    poll_s = card_clock.host_seconds(float(data["feed"]["slack_s"]) / POLLS_PER_RING)
+    beat_s = min(HEARTBEAT_S, card_clock.host_seconds(0.6 * float(manifest["park"]["watchdog_s"])))
+    feeder = Feeder(client, heartbeat, clock, faulted, int(data["ring"]["records"]), poll_s, progress=progress,
+                    stall=stall, heartbeat_s=beat_s)
     feeders.append(feeder)
     try:
-        return feeder.run(records)
+        result = feeder.run(records)
     except FeedError as exc:
         raise FeedLate(str(exc), feeder.result) from None
+    if faulted() == "YTGEN FEED LATE":
+        result.late = 1
+    return result
 
 
 def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
