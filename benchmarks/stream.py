@@ -1,63 +1,142 @@
-"""Streamed drives end to end on the emulated card. Prints ``BENCH <name> <value> <unit>`` lines.
+"""Streamed drives end to end, as a lab runs them: every step a ``ytgen`` process, the card a
+``ytgen emulate`` process over TCP (a serial device server's link) at 19 200 baud. Prints
+``BENCH <name> <value> <unit>`` lines.
 
-A 10-minute and a 30-minute ``long-drive`` are compiled as ``ytgen compile`` does by default
-(``auto``: streamed, since neither fits inline) and run through ytgen's own link code (upload,
-the run with its feeder and heartbeat) on an emulated card homed by its homing program, on a
-virtual-time line at 19 200 baud (every byte costs its line time). Printed per drive: the
-records fed, the smallest and the 1st-percentile margin (how long before the card would have
-run dry a record arrived), records late, retries, the run's status, the wall time, and the
-analysis of the run (its time and the worst leg's following error).
+Scenarios (``--scenario NAME``, repeatable; default: stalls, busy, speed10):
 
-``python benchmarks/stream.py [--short]`` (``--short``: the 10-minute drive only).
+* ``stalls``: a 10-minute ``long-drive`` at the card's speed (``--speed 1``); ``ytgen run`` is
+  stopped (SIGSTOP, then SIGCONT) for 0.5 s and 1 s alternately, once a minute;
+* ``busy``: the same drive while two other processes keep both cores busy;
+* ``speed10``: the same drive on an emulator ten times faster than the card;
+* ``long``: a 30-minute drive at the card's speed (about 32 minutes).
+
+Each drive is compiled as ``ytgen compile`` does with no options (``auto``: streamed), the card
+homed by its homing program, and the run analyzed with the DAQ file the emulator writes. Printed
+per scenario: records fed, records late, the smallest and 1st-percentile margin (contour time
+the card's ring held beyond the segment playing, at the host's polls), the run's status, the
+sync toggles matched and missing in the DAQ file, the worst leg's following error, the wall
+time of the run and of the analysis.
+
+``python benchmarks/stream.py [--scenario stalls] [--scenario busy] ...``
 """
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 
-from cueing.motion import long_drive
-from yterm_gen.compiler.build import CompileOptions, compile_file
-from yterm_gen.emulator.session import run_emulated
-from yterm_gen.simulate import motion_csv
+SCENARIOS = {"stalls": (600.0, 1.0), "busy": (600.0, 1.0), "speed10": (600.0, 10.0), "long": (1800.0, 1.0)}
+
+
+def _ytgen(*args: str) -> subprocess.CompletedProcess[str]:
+    done = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"ytgen {' '.join(args)} failed ({done.returncode}): {done.stderr.strip()[-400:]}")
+    return done
+
+
+def _stalls(pid: int, stop: threading.Event) -> list[float]:
+    """Stop the host once a minute, 0.5 s and 1 s alternately, until ``stop``."""
+    done = []
+    k = 0
+    while not stop.wait(60.0):
+        pause = (0.5, 1.0)[k % 2]
+        try:
+            os.kill(pid, signal.SIGSTOP)
+            time.sleep(pause)
+            os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:
+            break
+        done.append(pause)
+        k += 1
+    return done
+
+
+def scenario(name: str, tmp: Path) -> None:
+    seconds, speed = SCENARIOS[name]
+    build, daq, run = tmp / "build", tmp / "daq", tmp / "run"
+    _ytgen("motion", "generate", "long-drive", "--duration", f"{seconds:g}", "-o", str(tmp / "drive.csv"))
+    _ytgen("compile", "--homing", "-o", str(build))
+    _ytgen("compile", str(tmp / "drive.csv"), "-o", str(build))
+    data = json.loads((build / "drive.manifest.json").read_text())["contour"]["data"]
+    print(f"BENCH stream_{name}_strategy {data['strategy']} -  # ring {data['ring']['records']} records, "
+          f"{data['feed']['slack_s']:.2f} s of contour at least")
+    print(f"BENCH stream_{name}_line_use {data['feed']['worst_window_use'] * 100:.0f} %  # busiest half ring, "
+          f"{data['feed']['chars_per_s']:.0f} chars/s to the card")
+    emu = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--speed",
+                            f"{speed:g}", "--daq-out", str(daq)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                           text=True)
+    burners: list[subprocess.Popen[bytes]] = []
+    try:
+        port = (emu.stdout.readline() if emu.stdout else "").strip()
+        _ytgen("upload", str(build / "home.dmc"), "--port", port)
+        _ytgen("run", str(build / "home.manifest.json"), "--port", port, "-o", str(tmp / "home"), "--yes")
+        _ytgen("upload", str(build / "drive.dmc"), "--port", port)
+        if name == "busy":
+            burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+        t0 = time.perf_counter()
+        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "drive.manifest.json"), "--port",
+                                 port, "-o", str(run), "--yes"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        stop = threading.Event()
+        stalls: list[float] = []
+        if name in ("stalls", "long"):
+            worker = threading.Thread(target=lambda: stalls.extend(_stalls(host.pid, stop)), daemon=True)
+            worker.start()
+        _, err = host.communicate()
+        stop.set()
+        wall = time.perf_counter() - t0
+    finally:
+        for b in burners:
+            b.kill()
+        emu.send_signal(signal.SIGINT)
+        emu.communicate(timeout=600)
+    record = json.loads((run / "run.json").read_text())
+    feed = record.get("feed") or {}
+    print(f"BENCH stream_{name}_status {record['status'].replace(' ', '_')} -  # exit {host.returncode}"
+          + (f"; {err.strip().splitlines()[-1]}" if host.returncode and err.strip() else ""))
+    if name in ("stalls", "long"):
+        print(f"BENCH stream_{name}_stalls {len(stalls)} -  # {sum(stalls):.1f} s of SIGSTOP in all")
+    print(f"BENCH stream_{name}_fed {feed.get('records')} records")
+    print(f"BENCH stream_{name}_late {feed.get('late')} records")
+    print(f"BENCH stream_{name}_retries {feed.get('retries')} -")
+    print(f"BENCH stream_{name}_margin_min {1000 * (feed.get('margin_min_s') or 0):.0f} ms")
+    print(f"BENCH stream_{name}_margin_p01 {1000 * (feed.get('margin_p01_s') or 0):.0f} ms")
+    print(f"BENCH stream_{name}_card_rate {record.get('card_seconds_per_host_second', 0):.3f} card_s/host_s")
+    print(f"BENCH stream_{name}_run_wall {wall:.1f} s")
+    t0 = time.perf_counter()
+    analyzed = subprocess.run([sys.executable, "-m", "yterm_gen", "analyze", str(run), "--daq", str(daq / "daq.lvm"),
+                               "-o", str(tmp / "report")], capture_output=True, text=True, check=False)
+    print(f"BENCH stream_{name}_analyze {time.perf_counter() - t0:.1f} s  # exit {analyzed.returncode}"
+          + (f"; {analyzed.stderr.strip().splitlines()[-1]}" if analyzed.returncode else ""))
+    if analyzed.returncode == 0:
+        summary = json.loads((tmp / "report" / "summary.json").read_text())["runs"][0]
+        align = summary["alignment"] or {}
+        toggles = len(json.loads((build / "drive.manifest.json").read_text())["sync"]["toggles"])
+        print(f"BENCH stream_{name}_sync_matched {align.get('matched')} toggles  # of {toggles} planned, "
+              f"{align.get('missing')} missing, {align.get('extra')} extra")
+        worst = max(v["rms"] for v in summary["following_error_m"].values())
+        peak = max(v["max_abs"] for v in summary["following_error_m"].values())
+        print(f"BENCH stream_{name}_following_error_rms {1000 * worst:.3f} mm  # worst leg; peak {1000 * peak:.3f} mm")
 
 
 def main() -> None:
-    drives = [("10min", 600.0)] + ([] if "--short" in sys.argv else [("30min", 1800.0)])
-    for label, seconds in drives:
+    names = [sys.argv[k + 1] for k, a in enumerate(sys.argv) if a == "--scenario"] or ["stalls", "busy", "speed10"]
+    for name in names:
+        if name not in SCENARIOS:
+            raise SystemExit(f"--scenario {name}: expected one of {', '.join(SCENARIOS)}")
         with tempfile.TemporaryDirectory() as tmp:
-            motion = Path(tmp) / f"drive{label}.csv"
-            motion_csv(long_drive(seconds, 0.01)).write(motion)
-            compiled = compile_file(motion, CompileOptions())
-            data = compiled.manifest["contour"]["data"]
-            print(f"BENCH stream_{label}_strategy {data['strategy']} -")
-            print(f"BENCH stream_{label}_records {data['count']} records")
-            print(f"BENCH stream_{label}_feed_chars_per_s {data['feed']['chars_per_s']:.0f} chars/s  "
-                  f"# worst record {data['feed']['worst_window_use']:.0%} of its window")
-            t0 = time.perf_counter()
-            run = run_emulated(compiled, Path(tmp) / "run", daq=False)
-            wall = time.perf_counter() - t0
-            feed = run.get("feed") or {}
-            print(f"BENCH stream_{label}_status {run['status']} -")
-            print(f"BENCH stream_{label}_fed {feed.get('records')} records")
-            print(f"BENCH stream_{label}_late {feed.get('late')} records")
-            print(f"BENCH stream_{label}_retries {feed.get('retries')} -")
-            print(f"BENCH stream_{label}_margin_min {1000 * (feed.get('margin_min_s') or 0):.1f} ms")
-            print(f"BENCH stream_{label}_margin_p01 {1000 * (feed.get('margin_p01_s') or 0):.1f} ms")
-            print(f"BENCH stream_{label}_run_wall {wall:.1f} s  # card time {run['duration_s']:.0f} s")
-            from yterm_gen import api
-
-            t0 = time.perf_counter()
-            analysis = api.analyze(Path(tmp) / "run")
-            errors = analysis.summary["runs"][0]["following_error_m"]
-            worst = max(v["rms"] for v in errors.values())
-            print(f"BENCH stream_{label}_analyze {time.perf_counter() - t0:.1f} s  # worst leg following error "
-                  f"{1000 * worst:.2f} mm rms")
+            scenario(name, Path(tmp))
 
 
 if __name__ == "__main__":

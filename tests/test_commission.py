@@ -27,7 +27,7 @@ CARDS = {
               "program.line_chars": 70, "program.labels": 100, "program.name_chars": 7,
               "behaviour.dl_keeps_variables": False, "behaviour.xq_restarts_thread": True,
               "arithmetic.overflow": "saturate", "behaviour.st_ends_contour": False, "behaviour.dt_applies": "play",
-              "format.record_torque_full_scale": 8097},
+              "format.record_torque_full_scale": 8097, "contour.variable_arguments": False},
 }
 
 
@@ -73,7 +73,8 @@ def test_commission_settles_every_modelled_fact(tmp_path: Path, card: str) -> No
                 "contour.buffer_segments", "behaviour.handlers_need_thread0", "program.lines", "program.line_chars",
                 "program.labels", "program.name_chars", "behaviour.dl_keeps_variables",
                 "behaviour.xq_restarts_thread", "arithmetic.overflow", "behaviour.st_ends_contour",
-                "behaviour.dt_applies", "format.record_torque_full_scale", "behaviour.limit_switch_at_stop"]
+                "behaviour.dt_applies", "format.record_torque_full_scale", "behaviour.limit_switch_at_stop",
+                "contour.variable_arguments"]
     for key in modelled:
         assert written.limit(key).status == "measured", (key, report)
         assert written[key] == truth[key], (key, written[key], truth[key], report)

@@ -43,12 +43,12 @@ def _ok(*args: str) -> subprocess.CompletedProcess[str]:
     return done
 
 
-def _homed_with_tm1(tmp_path: Path) -> tuple[Path, Emulator]:
+def _homed_with_tm1(tmp_path: Path, *compile_args: str, emulate: tuple[str, ...] = ()) -> tuple[Path, Emulator]:
     """tm1 and the homing program compiled, an emulator at the card's speed homed, tm1 uploaded."""
     build = tmp_path / "build"
     _ok("compile", "--homing", "-o", str(build))
-    _ok("compile", str(data_path("motions", "tm1.csv")), "-o", str(build))
-    emu = Emulator("--tcp", "127.0.0.1:0")
+    _ok("compile", str(data_path("motions", "tm1.csv")), *compile_args, "-o", str(build))
+    emu = Emulator("--tcp", "127.0.0.1:0", *emulate)
     try:
         _ok("upload", str(build / "home.dmc"), "--port", emu.port)
         _ok("run", str(build / "home.manifest.json"), "--port", emu.port, "-o", str(tmp_path / "home"), "--yes")
@@ -197,6 +197,44 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
     assert "the log covers" in done.stderr
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())["runs"][0]
     assert 0.0 < summary["log"]["coverage"] < 0.6
+
+
+def test_a_streamed_run_survives_its_host_stopped_for_a_second(tmp_path: Path) -> None:
+    """tm1 streamed at the card's speed over TCP; ytgen run is stopped (SIGSTOP) for 1.2 s
+    mid-contour, twice, as a busy lab PC would: the ring on the card carries the contour through,
+    nothing is late, and the run analyzes with its DAQ file (sync matched, following error)."""
+    import os
+    import signal
+    import time
+
+    build, emu = _homed_with_tm1(tmp_path, "--data", "stream", emulate=("--daq-out", str(tmp_path / "daq")))
+    run = tmp_path / "run"
+    try:
+        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
+                                 "--port", emu.port, "-o", str(run), "--yes"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        log = run / "card.log"
+        for lines in (30, 60):  # about 3 s and 8 s into the contour
+            end = time.monotonic() + 90
+            while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < lines):
+                time.sleep(0.05)
+            os.kill(host.pid, signal.SIGSTOP)
+            time.sleep(1.2)
+            os.kill(host.pid, signal.SIGCONT)
+        _, err = host.communicate(timeout=120)
+    finally:
+        emu.stop()
+    assert host.returncode == 0, err
+    record = json.loads((run / "run.json").read_text())
+    assert record["status"] == "done" and record["feed"]["late"] == 0, record
+    # What the stalls left of the ring, in the card's time: more than nothing, less than the ring.
+    slack = json.loads((build / "tm1.manifest.json").read_text())["contour"]["data"]["feed"]["slack_s"]
+    assert 0.5 < record["feed"]["margin_min_s"] < slack - 0.5, record["feed"]
+    _ok("analyze", str(run), "--daq", str(tmp_path / "daq" / "daq.lvm"), "-o", str(tmp_path / "report"))
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())["runs"][0]
+    toggles = len(json.loads((build / "tm1.manifest.json").read_text())["sync"]["toggles"])
+    assert summary["alignment"]["missing"] == 0 and summary["alignment"]["matched"] == toggles, summary["alignment"]
+    assert max(leg["rms"] for leg in summary["following_error_m"].values()) < 1e-3
 
 
 class CorruptingProxy:

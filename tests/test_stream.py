@@ -387,11 +387,15 @@ def test_a_card_that_never_takes_a_record_ends_the_feed() -> None:
             sent.append(line)
             raise CardCommandError(line, 6, "Number out of range")
 
+        def send_lines(self, lines: list[str]) -> int | None:
+            sent.extend(lines)
+            return 0
+
     feeder = Feeder(Refusing(), "YHB=20", lambda: 0.0, lambda: None, 8, 1.0)
     with pytest.raises(FeedError, match="refused record 0 4 times"):
         feeder.run([Record(("QA[0]=1;YRW=1",), ("QT[0]=8;QA[0]=1;YRW=1",), 0.25)])
-    assert feeder.result.records == 0 and feeder.result.retries == 3
-    assert [s.split(";YHB")[0] for s in sent] == ["QA[0]=1;YRW=1"] + ["QT[0]=8;QA[0]=1;YRW=1"] * 3
+    assert feeder.result.records == 0 and feeder.result.retries == 4
+    assert [s.split(";YHB")[0] for s in sent] == ["QA[0]=1;YRW=1"] + ["QT[0]=8;QA[0]=1;YRW=1"] * 4
 
 
 def test_a_feed_cut_short_by_a_signal_keeps_what_it_fed(streamed: Any) -> None:

@@ -859,6 +859,10 @@ def _build_program(templates: dict[str, str], name: str, platform: Platform, pro
             raise FitError("handlers.dmc must place {{feed_handler}} for a streamed contour")
         if "{{data_check}}" not in templates["main.dmc"]:
             raise FitError("main.dmc must place {{data_check}} before the watchdog starts for a streamed contour")
+        if not profile["contour.variable_arguments"]:
+            raise FitError("the streamed contour's player gives CD variables, which this card profile says the card "
+                           f"refuses ({profile.describe('contour.variable_arguments')}); --data inline, or a higher "
+                           "--baud does not help: a motion this long needs another card")
         if profile["behaviour.da_undefined"] != "accepted":
             raise FitError("the streamed contour's ring frees its arrays first, which this card profile says the card "
                            f"refuses for arrays that do not exist ({profile.describe('behaviour.da_undefined')})")

@@ -61,9 +61,10 @@ HEARTBEAT_CHARS = 8
 #: The heartbeat's share of the line host to card [characters per second]: at most one
 #: ``YHB=nnn`` line every 0.2 s (yterm_gen.link.run.HEARTBEAT_S).
 HEARTBEAT_CPS = (HEARTBEAT_CHARS + 1) / 0.2
-#: The host's poll of the ring (``MG YRP{F6.0}," ",YRW{F6.0}``) and its reply [characters].
-POLL_CHARS = 26
-POLL_REPLY_CHARS = 18
+#: The host's poll of the ring (``MG YRP{F6.0}," ",YRW{F6.0}," ",TIME{F10.0}``) and its reply
+#: [characters].
+POLL_CHARS = 42
+POLL_REPLY_CHARS = 30
 #: Polls per ring of contour time: the host reads the card's counter four times a ring.
 POLLS_PER_RING = 4
 #: The check's record-number modulus (a power of two: exact on the card) and its divisor

@@ -551,6 +551,8 @@ class Interpreter:
             raise CardError("out_of_range", "not in contour mode")
         if "[" in s.args and not self.profile["contour.array_arguments"]:
             raise CardError("unknown_command", "CD with array arguments")
+        if any(c.isalpha() for c in s.args) and not self.profile["contour.variable_arguments"]:
+            raise CardError("unknown_command", "CD with variable arguments")
         vals = self._values(s)
         lim = self.profile["contour.increment_max"]
         if any(abs(v) > lim for v in vals.values()):

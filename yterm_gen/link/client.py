@@ -354,6 +354,25 @@ class CardClient:
             code, text = self.tell_code()
             raise CardCommandError(command, code, text) from None
 
+    def send_lines(self, lines: list[str]) -> int | None:
+        """Send several command lines at once, then read their acknowledgements in order.
+
+        For commands the card answers at once (assignments): the lines travel back to back
+        instead of one round trip each. Returns the index of the first line the card refused, or
+        None. After a refusal the replies still owed for the lines behind it are dropped
+        (:meth:`resync`); which of them the card carried out is unknown, so the caller writes
+        them again.
+        """
+        self._ready()
+        self.write(b"".join(line.encode("ascii") + b"\r" for line in lines))
+        for j, line in enumerate(lines):
+            try:
+                self._reply(line, _count_statements(line))
+            except _Refused:
+                self.resync()
+                return j
+        return None
+
     def send_first(self, command: str) -> str:
         """Send a line at once, before any resynchronisation, then read its reply; say how it went.
 

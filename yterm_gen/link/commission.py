@@ -42,6 +42,7 @@ PROBES = {
     "behaviour.bg_in_contour": "_BGA read by a program during a zero-increment contour",
     "behaviour.contour_starved": "a contour left without data: TC 42 or nothing",
     "behaviour.contour_full": "CD records sent from the host faster than they play: held reply or ?",
+    "contour.variable_arguments": "a program's zero contour whose CD takes a variable: played, or a command error",
     "contour.buffer_segments": "the same: records accepted before the first held or refused one",
     "behaviour.handlers_need_thread0": "#CMDERR with thread 0 ended, for an error in thread 1",
     "program.lines": "downloads of N and N+1 lines",
@@ -129,6 +130,7 @@ def commission(client: CardClient, profile: CardProfile, *, time_probe_s: float 
     _try(r, "behaviour.dl_keeps_variables", lambda: _dl_variables(client, r))
     _try(r, "behaviour.xq_restarts_thread", lambda: _xq_restart(client, r, sleep))
     _try(r, "behaviour.bg_in_contour", lambda: _contour_program(client, profile, r, sleep))
+    _try(r, "contour.variable_arguments", lambda: _contour_variables(client, profile, r, sleep))
     _try(r, "contour.buffer_segments", lambda: _contour_buffer(client, profile, r, clock, sleep))
     _try(r, "arithmetic.overflow", lambda: _overflow(client, r))
     _try(r, "behaviour.st_ends_contour", lambda: _stop_in_contour(client, profile, r, probe_axis, sleep))
@@ -340,6 +342,24 @@ def _contour_program(client: CardClient, profile: CardProfile, r: Commissioning,
         r.leave("behaviour.bg_in_contour", f"_BGA after DT 0;CD 0 read {b2:g}: contour mode did not end as documented")
         return
     r.settle("behaviour.bg_in_contour", b1 == 1, f"_BGA during a zero contour read {b1:g}, after the exit {b2:g}")
+
+
+def _contour_variables(client: CardClient, profile: CardProfile, r: Commissioning,
+                       sleep: Callable[[float], None]) -> None:
+    # The streamed contour's player gives CD variables; a card that refuses them stops the
+    # probe program at the CD (YB4 stays 0) and leaves axis A in contour mode, ended after.
+    dt = int(profile["contour.dt_max"])
+    lines = ["#YTV", "YB3=0;YB4=0", "CM A", f"DT {dt}", "CD YB3", "YB4=1", "WC", "DT 0;CD 0",
+             f"WT {2 * (1 << dt) + 20}", "EN"]
+    _run_program(client, lines, "#YTV", 0, 2.5 * (1 << dt) * 1e-3 + 0.3, sleep)
+    played = client.query_number("MG YB4") == 1
+    if not played:
+        code, text = client.tell_code()
+        client.send("DT 0;CD 0")
+        sleep(2.0 * (1 << dt) * 1e-3 + 0.05)
+        r.settle("contour.variable_arguments", False, f"CD YB3 in a program: refused (TC {code} {text})")
+        return
+    r.settle("contour.variable_arguments", True, "CD YB3 in a program: a zero segment played")
 
 
 def _contour_buffer(client: CardClient, profile: CardProfile, r: Commissioning, clock: Callable[[], float],

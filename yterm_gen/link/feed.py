@@ -36,6 +36,11 @@ from yterm_gen.errors import InputError, YtgenError
 
 #: Times a record is written again after the card refused one of its lines, before the run stops.
 REWRITES_MAX = 3
+#: Records written back to back before their acknowledgements are read (a round trip per
+#: burst, not per line: an emulator at --speed 10 needs some 80 records a host second). Four of
+#: about 120 characters keep the line busy for 0.25 s at 19 200 baud, the longest a stop
+#: command the host sends can wait behind them.
+BURST = 4
 
 
 @dataclass(frozen=True)
@@ -150,8 +155,14 @@ class Feeder:
         The card's fault message once it has reported one (the feed stops at once), else None.
     ring : int
         Records the card's ring holds.
-    poll_s : float
-        Host seconds between polls of the card's counters while the ring is full.
+    every_s : float
+        Card seconds between polls of the card's counters while the ring is full (sooner when
+        the last margin was short: half of it at most).
+    ticks_per_s : float
+        The card's ``TIME`` ticks per second; each poll reads ``TIME`` too, and the card's rate
+        against the host's clock (an emulator's ``--speed``) paces the polls.
+    rate : float
+        Card seconds per host second until the polls have measured it.
     progress : callable, optional
         Called with the contour time written so far [s].
     stall : callable, optional
@@ -159,15 +170,20 @@ class Feeder:
     """
 
     def __init__(self, client: Any, heartbeat: str, clock: Callable[[], float], faulted: Callable[[], str | None],
-                 ring: int, poll_s: float, progress: Callable[[float], None] | None = None,
-                 stall: Callable[[int], None] | None = None, heartbeat_s: float = 0.2) -> None:
+                 ring: int, every_s: float, ticks_per_s: float = 1024.0, rate: float = 1.0,
+                 progress: Callable[[float], None] | None = None, stall: Callable[[int], None] | None = None,
+                 heartbeat_s: float = 0.2) -> None:
         self.client = client
         self.heartbeat = heartbeat
         self.heartbeat_s = heartbeat_s
         self.clock = clock
         self.faulted = faulted
         self.ring = ring
-        self.poll_s = poll_s
+        self.every_s = every_s
+        self.ticks_per_s = ticks_per_s
+        self.rate = rate
+        self._first: tuple[float, float] | None = None  # (host s, card ticks) of the first poll
+        self._next_poll = -1e9
         self.progress = progress
         self.stall = stall
         self.result = FeedResult(ring=ring)
@@ -180,10 +196,11 @@ class Feeder:
             return line + ";" + self.heartbeat
         return line
 
-    def _write(self, k: int, rec: Record) -> None:
+    def _write(self, k: int, rec: Record, lines: tuple[str, ...] | None = None) -> None:
+        """Write one record (its lines, or ``lines``), whole again after a refusal."""
         from yterm_gen.link.client import CardCommandError
 
-        lines = rec.lines
+        lines = rec.lines if lines is None else lines
         for attempt in range(REWRITES_MAX + 1):
             try:
                 for line in lines:
@@ -198,13 +215,32 @@ class Feeder:
                 if self.faulted():
                     return
 
+    def _write_burst(self, burst: list[tuple[int, Record]]) -> None:
+        """Write records back to back; from a refused one on, each again whole, one by one."""
+        lines = [line for _, rec in burst for line in rec.lines]
+        owners = [k for k, rec in burst for _ in rec.lines]
+        lines[-1] = self._line(lines[-1])
+        refused = self.client.send_lines(lines)
+        if refused is None:
+            return
+        self.result.retries += 1
+        for k, rec in burst:
+            if k >= owners[refused]:
+                self._write(k, rec, rec.full)
+
     def _poll(self, ends: list[float]) -> int:
-        """Read the card's counters; record the margin; return the records played."""
-        reply = self.client.send(self._line('MG YRP{F6.0}," ",YRW{F6.0}'))
+        """Read the card's counters and clock; record the margin, schedule the next poll; return
+        the records played."""
+        reply = self.client.send(self._line('MG YRP{F6.0}," ",YRW{F6.0}," ",TIME{F10.0}'))
+        now = self.clock()
         try:
-            played, written = (int(float(v)) for v in " ".join(reply).split())
+            played, written, ticks = (int(float(v)) for v in " ".join(reply).split())
         except ValueError:
-            raise FeedError(f"the card's ring counters read {reply!r}, not two numbers") from None
+            raise FeedError(f"the card's ring counters read {reply!r}, not three numbers") from None
+        if self._first is None:
+            self._first = (now, ticks)
+        elif now - self._first[0] >= 0.5 and ticks > self._first[1]:
+            self.rate = (ticks - self._first[1]) / self.ticks_per_s / (now - self._first[0])
         n = self.result.records
         if written != n:
             # A digit changed on the line in YRW=...: say again what was written.
@@ -213,7 +249,9 @@ class Feeder:
         if played > n:
             raise FeedError(f"the card reports {played} records played of {n} written: stopping")
         margin = (ends[n - 2] if n >= 2 else 0.0) - ends[played - 1] if played >= 1 else None
-        self.result.polls.append((self.clock(), played, written, margin))
+        self.result.polls.append((now, played, written, margin))
+        wait = self.every_s if margin is None else max(min(self.every_s, 0.5 * margin), 0.02)
+        self._next_poll = now + wait / self.rate
         return played
 
     def run(self, records: Iterable[Record]) -> FeedResult:
@@ -222,27 +260,36 @@ class Feeder:
         res = self.result
         ends: list[float] = []
         played = 0
-        last_poll = -1e9
-        for k, rec in enumerate(records):
-            while k >= played + self.ring:  # the ring is full: wait for the card to play a slot
-                if self.faulted():
-                    return res
-                if self.clock() - last_poll >= self.poll_s:
-                    played = self._poll(ends)
-                    last_poll = self.clock()
-                elif self.clock() - self._beat >= self.heartbeat_s:
-                    self.client.send(self._line(self.heartbeat).removesuffix(";" + self.heartbeat))
-                else:
-                    self.client.poll(0.0)  # the card's output goes to the capture meanwhile
+        todo = enumerate(records)
+        nxt = next(todo, None)
+        while nxt is not None:
             if self.faulted():
                 return res
-            if self.stall is not None:
-                self.stall(k)
-            self._write(k, rec)
-            ends.append((ends[-1] if ends else 0.0) + rec.duration_s)
-            res.records += 1
-            if self.progress is not None:
-                self.progress(ends[-1])
+            free = played + self.ring - res.records
+            if free <= 0:  # the ring is full: wait for the card to play a slot
+                if self.clock() >= self._next_poll:
+                    played = self._poll(ends)
+                elif self.clock() - self._beat >= self.heartbeat_s:
+                    self.client.send(self.heartbeat)
+                    self._beat = self.clock()
+                else:
+                    self.client.poll(0.0)  # the card's output goes to the capture meanwhile
+                continue
+            burst: list[tuple[int, Record]] = []
+            try:
+                while nxt is not None and len(burst) < min(free, BURST):
+                    if self.stall is not None:
+                        self.stall(nxt[0])
+                    burst.append(nxt)
+                    nxt = next(todo, None)
+            finally:
+                if burst:  # what was taken before a signal in the stall is written all the same
+                    self._write_burst(burst)
+                    for _, rec in burst:
+                        ends.append((ends[-1] if ends else 0.0) + rec.duration_s)
+                        res.records += 1
+                    if self.progress is not None:
+                        self.progress(ends[-1])
         if res.records and not self.faulted():
             self._poll(ends)
         return res

@@ -519,7 +519,8 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                 if records is not None and feed is None and "YTGEN FEED" in joined:
                     card_clock.read()  # the card's rate since the first reading: it paces the polls
                     record["card_seconds_per_host_second"] = round(card_clock.ratio, 4)
-                    feed = _feed(client, records, manifest, heartbeat, capture, clock, card_clock, feed_stall, feeders,
+                    feed = _feed(client, records, manifest, record, heartbeat, capture, clock, card_clock, feed_stall,
+                                 feeders,
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
                     beat = clock()
                     continue
@@ -609,16 +610,16 @@ def read_back(client: CardClient, result: dict[str, Any], clock: Callable[[], fl
     record["readback_s"] = round(clock() - t0, 3)
 
 
-def _feed(client: CardClient, records: Any, manifest: dict[str, Any], heartbeat: str, capture: LogCapture,
-          clock: Callable[[], float], card_clock: CardClock, stall: Callable[[int], None] | None,
-          feeders: list[Any], progress: Callable[[float], None] | None) -> Any:
+def _feed(client: CardClient, records: Any, manifest: dict[str, Any], record: dict[str, Any], heartbeat: str,
+          capture: LogCapture, clock: Callable[[], float], card_clock: CardClock,
+          stall: Callable[[int], None] | None, feeders: list[Any], progress: Callable[[float], None] | None) -> Any:
     """Keep a streamed contour's ring full; a record the card will not take raises
     :class:`FeedLate` (the caller takes the one stop). The feeder goes into ``feeders`` first,
     so that what it fed is kept however the feed ends (a signal, a link error).
 
     The margins count the card's segments (:mod:`yterm_gen.link.feed`); only the polls' pace is
     in host seconds, from the card's rate (an emulator's --speed runs more card seconds per host
-    second): four polls a ring of the card's contour time.
+    second), which the polls measure themselves: four polls a ring of the card's contour time.
     """
     from yterm_gen.compiler.stream import POLLS_PER_RING
     from yterm_gen.link.feed import Feeder, FeedError
@@ -629,15 +630,17 @@ def _feed(client: CardClient, records: Any, manifest: dict[str, Any], heartbeat:
         return next((m for _, line in capture.lines[seen:] for m in FAULT_MESSAGES if m in line), None)
 
     data = manifest["contour"]["data"]
-    poll_s = card_clock.host_seconds(float(data["feed"]["slack_s"]) / POLLS_PER_RING)
     beat_s = min(HEARTBEAT_S, card_clock.host_seconds(0.6 * float(manifest["park"]["watchdog_s"])))
-    feeder = Feeder(client, heartbeat, clock, faulted, int(data["ring"]["records"]), poll_s, progress=progress,
-                    stall=stall, heartbeat_s=beat_s)
+    feeder = Feeder(client, heartbeat, clock, faulted, int(data["ring"]["records"]),
+                    float(data["feed"]["slack_s"]) / POLLS_PER_RING, ticks_per_s=card_clock.ticks_per_s,
+                    rate=card_clock.ratio, progress=progress, stall=stall, heartbeat_s=beat_s)
     feeders.append(feeder)
     try:
         result = feeder.run(records)
     except FeedError as exc:
         raise FeedLate(str(exc), feeder.result) from None
+    finally:
+        record["card_seconds_per_host_second"] = round(feeder.rate, 4)  # as the polls measured it
     if faulted() == "YTGEN FEED LATE":
         result.late = 1
     return result
