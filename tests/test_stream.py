@@ -457,3 +457,70 @@ def test_a_streamed_contour_meets_its_tolerance_or_is_refused(tmp_path: Path) ->
     assert code == 4 and "Traceback" not in text, text
     assert "beyond its tolerance of 20 counts" in text and "--baud" in text and "--tolerance " in text
     assert not (tmp_path / "no").exists()
+
+
+def _planned(compiled: Any) -> list[tuple[int, list[int]]]:
+    rows = compiled.files[f"{compiled.name}.contour.csv"].decode().splitlines()[1:]
+    return [(int(r.split(",")[0]), [int(v) for v in r.split(",")[2:]]) for r in rows]
+
+
+def _damaged(client: CardClient, damage: Any) -> None:
+    """The host's bytes pass through ``damage`` on their way to the card (a bad cable, host to card)."""
+    port = client._io  # type: ignore[attr-defined]
+    write = port.write
+    port.write = lambda data: write(damage(bytes(data)))
+
+
+@pytest.mark.parametrize(("case", "status"), [
+    ("check digit", "fault: YTGEN FEED BAD"),   # a record's value changed: its check fails on the card
+    ("lost digit", "fault: YTGEN FEED BAD"),    # a byte of a value lost
+    ("bad name", "done"),                       # a statement the card refuses: the record is written again
+    ("counter", "done"),                        # the last YRW=k+1 changed: the host's next poll says it again
+    ("lost CR", "done"),                        # two lines run together: refused, written again
+])
+def test_a_damaged_record_is_never_played_wrong_or_twice(streamed: Any, case: str, status: str | None) -> None:
+    """One byte changed or lost on the way to the card, in different places of the records: the
+    card plays exactly the planned segments, in order, each once, up to the end or up to its
+    controlled stop; a record that is not the one written never moves anything."""
+    model, client = _homed(f"damage-{case}")
+    size = streamed.manifest["contour"]["data"]["ring"]["records"]
+    done: list[str] = []
+
+    def damage(data: bytes) -> bytes:
+        if done:
+            return data
+        marks = {"check digit": f"QK[{50 % size}]=", "lost digit": f"QB[{55 % size}]=", "bad name": f"QC[{60 % size}]=",
+                 "counter": "YRW=124", "lost CR": "YRW=81\r"}
+        at = data.find(marks[case].encode())
+        if at < 0:
+            return data
+        done.append(case)
+        k = at + len(marks[case])
+        if case == "check digit":
+            return data[:k] + bytes([ord("0") + (data[k] - ord("0") + 1) % 10]) + data[k + 1:]
+        if case == "lost digit":
+            end = k + 1 if data[k:k + 1] != b"-" else k + 2
+            return data[:end] + data[end + 1:] if data[end:end + 1].isdigit() else data[:k] + data[k + 1:]
+        if case == "bad name":
+            return data[:at + 1] + b"@" + data[at + 2:]
+        if case == "counter":
+            return data[:at] + b"YRW=114" + data[at + 7:]
+        return data[:at + 6] + data[at + 7:]  # the CR after YRW=81 lost
+
+    _damaged(client, damage)
+    out = _run(client, model, streamed)
+    assert done, "the damage never happened"
+    planned = _planned(streamed)
+    played = model.played_segments
+    assert played == planned[:len(played)], "a segment was played wrong or out of turn"
+    if status is not None:
+        assert out["status"] == status, out["run"]
+    if out["status"] == "done":
+        assert played == planned  # every record exactly once
+    else:
+        assert out["status"].startswith("fault") and _parked(model), out["run"]
+        assert len(played) < len(planned)
+    if case == "bad name":
+        assert out["run"]["feed"]["retries"] >= 1
+    if case == "counter":
+        assert out["run"]["feed"]["corrections"] >= 1

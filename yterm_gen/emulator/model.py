@@ -108,6 +108,8 @@ class CardModel(Interpreter):
         self.contour_exit_pending = False
         self.contour_played = False
         self.starved = False
+        #: Ground truth, as the truth record: every segment the contour played (DT, increments).
+        self.played_segments: list[tuple[int, list[int]]] = []
         self.output_log: list[tuple[int, int]] = []  # (sample, port value) on every change
         self.errors: list[str] = []
         self.truth: list[tuple[int, list[float], list[float]]] = []  # (sample, commanded, true counts)
@@ -436,6 +438,7 @@ class CardModel(Interpreter):
                 self.contour_start_sample = self.sample
             self.starved = False
             self.contour_played = True
+            self.played_segments.append((exp, list(incs)))
             starts = [self.axes[a].commanded for a in self.contour_axes]
             self.segment = (exp, incs, 0, starts)
         if self.segment is not None:

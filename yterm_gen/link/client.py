@@ -200,6 +200,9 @@ class CardClient:
     def drain(self, quiet_reads: int = 4, max_reads: int | None = None) -> bytes:
         """Read until the line has been quiet for ``quiet_reads`` consecutive reads; return what came.
 
+        Quiet means no reply bytes: the card's program output (flagged by the MSB, ``CW 1``) goes
+        to :attr:`unsolicited` and does not keep the drain going.
+
         Quiet is counted in empty reads of the port's own timeout, not in wall time, so that it
         means the same on a real line and on the emulator's virtual clock. A card that keeps
         talking is read for as long as it does: for the reply this client gave up on, its line time
@@ -222,11 +225,15 @@ class CardClient:
                 chunk = self._io.read(max(256, self._io.in_waiting))
             except serial.SerialException as exc:
                 raise CardLinkError(f"read failed: {exc}") from None
+            replies = self._route(chunk) if chunk else b""
             if chunk:
                 log.debug("RX %r (drained)", chunk)
-                got += self._route(chunk)
+            if replies:
+                got += replies
                 empty = 0
             else:
+                # Program output alone (MSB set, a streamed log) is not a reply still owed: the
+                # line is quiet for replies while the card goes on logging.
                 empty += 1
                 if empty >= quiet_reads:
                     break
