@@ -9,6 +9,12 @@ read them without options. Their provenance (what wrote them, from what) goes to
 as the W3C "CSV on the Web" recommendation looks for it, ``<file>.csv-metadata.json``, with the
 notes under ``rdfs:comment``. The reader still takes ``#`` comment lines before the header (older
 ytgen files, hand-written motions) and reads the sidecar's notes when it is there.
+
+What spreadsheets write is read too: Excel's "CSV UTF-8" starts with a byte-order mark (dropped),
+and a spreadsheet in a locale whose decimal separator is the comma (Spanish, Portuguese, German)
+separates cells with ``;`` and writes ``1,5``. A table whose header holds ``;`` and no ``,``
+is read that way, its cells' decimal commas taken as points, and the reader says so once
+(:class:`TableNote`, which the command line prints as a ``note:`` line).
 """
 
 from __future__ import annotations
@@ -45,6 +51,16 @@ COLUMN_UNITS: dict[str, dict[str, float]] = {
     "iterations": {"1": 1.0},
     "voltage": {"V": 1.0, "mV": 1e-3},
 }
+
+class TableNote(UserWarning):
+    """How a table was read when it was not plain CSV (a locale's ``;`` and decimal commas)."""
+
+
+def shown(text: str) -> str:
+    """``text`` with its invisible characters made visible (``\\ufeff``, ``\\t``, ``\\xa0``...), for
+    messages about headers that look right and are not."""
+    return "".join(c if c.isprintable() and c not in "\u00a0\u200b\ufeff" else repr(c)[1:-1] for c in text)
+
 
 _HEADER = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_ ]*?)\s*\(([^()]*)\)\s*$")
 
@@ -139,7 +155,7 @@ def read_table(path: Path) -> Table:
         if path.stat().st_size > MAX_TABLE_BYTES:
             raise InputError(f"{path}: {path.stat().st_size / 2**30:.1f} GiB; tables over "
                              f"{MAX_TABLE_BYTES / 2**30:g} GiB are refused (split the motion)")
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (Excel's "CSV UTF-8") is dropped
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
     except UnicodeDecodeError:
@@ -147,6 +163,7 @@ def read_table(path: Path) -> Table:
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     comments: list[str] = []
+    semicolons = False
     header: list[str] | None = None
     header_line = 0
     rows: list[str] = []
@@ -160,19 +177,29 @@ def read_table(path: Path) -> Table:
                 comments.append(line[1:].strip())
             continue
         if header is None:
-            header = [h.strip() for h in line.split(",")]
+            semicolons = ";" in line and "," not in line
+            header = [h.strip() for h in line.split(";" if semicolons else ",")]
             header_line = number
             continue
         rows.append(line)
         line_numbers.append(number)
     if header is None:
         raise InputError(f"{path}: no header line; expected columns like 'time (s),x (m),...'")
+    if semicolons:
+        # A spreadsheet's locale CSV: ';' between cells, a comma for the decimal point.
+        import warnings
+
+        decimal = any("," in r for r in rows)
+        rows = [r.replace(",", ".").replace(";", ",") for r in rows]
+        warnings.warn(TableNote(f"{path}: read as ';'-separated" + (" with decimal commas" if decimal else "")
+                                + " (a spreadsheet's locale CSV)"), stacklevel=2)
     names: list[str] = []
     units: list[str] = []
     for h in header:
         m = _HEADER.match(h)
         if not m:
-            raise InputError(f"{path}: line {header_line}: column header '{h}' must be 'name (unit)'")
+            raise InputError(f"{path}: line {header_line}: column header '{shown(h)}' must be 'name (unit)', "
+                             "such as 'time (s)'")
         name, unit = m.group(1).strip(), m.group(2).strip()
         if (name, unit) in zip(names, units, strict=True):
             raise InputError(f"{path}: line {header_line}: column '{name} ({unit})' appears twice")
@@ -470,6 +497,15 @@ def no_negative_zero(text: str) -> str:
     return text
 
 
+def plain_mode() -> int:
+    """The permissions a plain ``open()`` gives a new file under this process's umask (a
+    temporary file is made owner-only; what ytgen writes must open for the lab's colleagues on
+    a shared folder as any other file there does)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write(path: Path, content: str | bytes) -> None:
     """Write a file so that readers see either the old content or the whole new content.
 
@@ -491,6 +527,7 @@ def atomic_write(path: Path, content: str | bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+            os.fchmod(fh.fileno(), plain_mode())
         Path(tmp).replace(path)
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):

@@ -35,6 +35,22 @@ class YtgenGroup(click.Group):
     """Click group that turns the application's known errors into one line and an exit code."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        import warnings
+
+        said: set[str] = set()
+
+        def note(message: Any, category: type, *args: Any, **kwargs: Any) -> None:
+            from yterm_gen.tables import TableNote
+
+            if issubclass(category, TableNote):
+                if str(message) not in said:  # a file read twice is said once
+                    said.add(str(message))
+                    click.echo(f"note: {message}", err=True)
+            else:
+                show(message, category, *args, **kwargs)
+
+        show = warnings.showwarning
+        warnings.showwarning = note
         try:
             return super().invoke(ctx)
         except YtgenError as exc:
@@ -55,6 +71,8 @@ class YtgenGroup(click.Group):
             if kinematics is not None and isinstance(exc, kinematics.KinematicsError):
                 raise _ErrorToLine(str(exc), 1) from None
             raise
+        finally:
+            warnings.showwarning = show
 
 
 def _platform_option(func: Any) -> Any:

@@ -1,0 +1,79 @@
+"""The lab's own files and habits. What a spreadsheet writes: Excel's "CSV UTF-8" (a byte-order
+mark), a locale CSV (';' between cells, decimal commas), each read as the plain CSV it stands for,
+said in one line, compiling to the same program; a header that is wrong names what was found,
+invisible characters shown. What ytgen writes opens for colleagues on a shared folder: the
+permissions a plain open() gives under the user's umask."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from yterm_gen.resources import data_path
+
+PLAIN = data_path("motions", "tm1.csv").read_text()
+
+
+def _compile(path: Path, out: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "yterm_gen", "compile", str(path), "-o", str(out)],
+                          capture_output=True, text=True, timeout=300, check=False)
+
+
+def _locale(text: str) -> str:
+    return "\n".join(line.replace(",", ";").replace(".", ",") for line in text.splitlines()) + "\n"
+
+
+@pytest.mark.parametrize(("variant", "said"), [
+    ("bom", None),
+    ("locale", "read as ';'-separated with decimal commas"),
+    ("bom+locale", "read as ';'-separated with decimal commas"),
+])
+def test_a_spreadsheets_csv_compiles_to_the_same_program(tmp_path: Path, variant: str, said: str | None) -> None:
+    text = _locale(PLAIN) if "locale" in variant else PLAIN
+    raw = ("\ufeff" if "bom" in variant else "") + text
+    (tmp_path / "in").mkdir()
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "in" / "tm1.csv").write_bytes(raw.encode("utf-8"))
+    (tmp_path / "plain" / "tm1.csv").write_text(PLAIN)
+    done = _compile(tmp_path / "in" / "tm1.csv", tmp_path / "out")
+    plain = _compile(tmp_path / "plain" / "tm1.csv", tmp_path / "ref")
+    assert done.returncode == 0 and plain.returncode == 0, done.stderr
+    assert (tmp_path / "out" / "tm1.dmc").read_bytes() == (tmp_path / "ref" / "tm1.dmc").read_bytes()
+    notes = [ln for ln in done.stderr.splitlines() if ln.startswith("note:")]
+    if said is None:
+        assert not notes, done.stderr
+    else:
+        assert len(notes) == 1 and said in notes[0] and "tm1.csv" in notes[0], done.stderr
+
+
+def test_a_wrong_header_shows_its_invisible_characters(tmp_path: Path) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text("time (s)\u200b,f_x (m/s^2)\n0,0\n")  # a zero-width space after the unit
+    done = _compile(path, tmp_path / "out")
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert "\\u200b" in line and "'name (unit)'" in line and "bad.csv: line 1" in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_file_written_has_the_umasks_permissions(tmp_path: Path) -> None:
+    """Under umask 002 (a group's shared folder) every file a command writes is 664, as a plain
+    open() would make it; none is owner-only."""
+    import os
+
+    def run(*args: str) -> None:
+        done = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True,
+                              timeout=300, check=False, cwd=tmp_path, preexec_fn=lambda: os.umask(0o002))
+        assert done.returncode == 0, done.stderr
+
+    run("motion", "generate", "tm1", "-o", "m.csv")
+    run("simulate", "m.csv", "-a", "ssc", "-o", "sim")
+    run("kinematics", "ik", "example_poses", "-o", "legs.csv")
+    run("compile", "m.csv", "-o", "build")
+    files = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert len(files) >= 12
+    modes = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in files}
+    assert set(modes.values()) == {"0o664"}, modes
