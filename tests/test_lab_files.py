@@ -77,3 +77,31 @@ def test_every_file_written_has_the_umasks_permissions(tmp_path: Path) -> None:
     assert len(files) >= 12
     modes = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in files}
     assert set(modes.values()) == {"0o664"}, modes
+
+
+def test_standard_output_holds_results_only(tmp_path: Path) -> None:
+    """compile, upload and run as processes, standard error thrown away as a script would: what
+    is left is each command's result line, and the line counts said match the files."""
+    import re
+
+    def run(*args: str) -> str:
+        done = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True,
+                              timeout=300, check=False)
+        assert done.returncode == 0, done.stderr
+        return done.stdout
+
+    said = run("compile", "--homing", "-o", str(tmp_path / "b"))
+    lines = (tmp_path / "b" / "home.dmc").read_bytes().count(b"\r")
+    assert re.search(rf"\b{lines} lines;", said), (lines, said)
+    emu = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--speed", "20"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        port = (emu.stdout.readline() if emu.stdout else "").strip()
+        out = run("upload", str(tmp_path / "b" / "home.dmc"), "--port", port)
+        assert out.splitlines() == [f"home.dmc: {lines} lines downloaded and verified on {port}"], out
+        out = run("run", str(tmp_path / "b" / "home.manifest.json"), "--port", port, "-o", str(tmp_path / "r"),
+                  "--yes")
+        assert len(out.splitlines()) == 1 and out.startswith("home: done,"), out
+    finally:
+        emu.terminate()
+        emu.communicate(timeout=30)

@@ -544,7 +544,7 @@ def compile_homing(opts: CompileOptions) -> Compiled:
     files = homing_files(name, text, lines, version, platform, profile, gains, tl, opts.watchdog_s)
     park = platform.park
     summary = [f"compiled the homing program -> {name}.dmc",
-               (f"  {len(lines)} lines; probe {park.press_m * 1000:g} mm onto the lower stops at "
+               (f"  {sum(1 for ln in lines if ln.code)} lines; probe {park.press_m * 1000:g} mm onto the lower stops at "
                f"{park.landing_speed_m_s * 1000:g} mm/s, TL {min(tl, park.home_torque_limit_v):g} V; "
                f"registers defined as {platform.encoder.offset_counts.tolist()[0]} counts there")]
     manifest = json.loads(files[f"{name}.manifest.json"])
