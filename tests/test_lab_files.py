@@ -105,3 +105,56 @@ def test_standard_output_holds_results_only(tmp_path: Path) -> None:
     finally:
         emu.terminate()
         emu.communicate(timeout=30)
+
+
+def test_help_is_plain_text_and_names_documentation_the_package_holds() -> None:
+    """Every command's --help: no reStructuredText markup, and every 'ytgen docs X' it names is a
+    page that 'ytgen docs X' prints (from the installed package, not the checkout)."""
+    import re
+
+    from click.testing import CliRunner
+
+    from yterm_gen.cli import main
+
+    runner = CliRunner()
+    commands = [[]]
+    for name, cmd in main.commands.items():
+        commands.append([name])
+        commands += [[name, sub] for sub in getattr(cmd, "commands", {})]
+    named: set[str] = set()
+    for args in commands:
+        text = runner.invoke(main, [*args, "--help"]).output
+        assert "``" not in text and ":func:" not in text, (args, text)
+        assert "docs/" not in text, (args, text)
+        named |= set(re.findall(r"ytgen docs ([a-z-]+)", text))
+    assert {"safety", "tune", "analyze"} <= named
+    for page in sorted(named):
+        done = subprocess.run([sys.executable, "-m", "yterm_gen", "docs", page], capture_output=True, text=True,
+                              timeout=60, check=False)
+        assert done.returncode == 0 and done.stdout.startswith("#"), (page, done.stderr)
+    listing = subprocess.run([sys.executable, "-m", "yterm_gen", "docs"], capture_output=True, text=True, timeout=60,
+                             check=False)
+    assert listing.returncode == 0 and set(named) <= {ln.split()[0] for ln in listing.stdout.splitlines()}
+
+
+def test_compile_says_what_matters_first_and_the_card_facts_once(tmp_path: Path) -> None:
+    """A plain surge sine compiles with the default cueing scoring worse than standing still:
+    compile says so first, with its J; the unmeasured card facts come once, in one line, with
+    their list in the budget report."""
+    import numpy as np
+
+    t = np.arange(0.0, 20.0, 0.01)
+    rows = "".join(f"{ti:.2f},{np.sin(2 * np.pi * 0.5 * ti):.6f},0,9.80665,0,0,0\n" for ti in t)
+    path = tmp_path / "surge.csv"
+    path.write_text("time (s),f_x (m/s^2),f_y (m/s^2),f_z (m/s^2),w_x (rad/s),w_y (rad/s),w_z (rad/s)\n" + rows)
+    done = _compile(path, tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    warnings = [ln for ln in done.stderr.splitlines() if ln.startswith("warning:")]
+    assert "cueing scores J = 1." in warnings[0] and "standing still" in warnings[0], warnings
+    card = [w for w in warnings if "not measured on this card" in w]
+    assert len(card) == 1 and warnings.index(card[0]) == len(warnings) - 1 > 0
+    budget = (tmp_path / "out" / "surge.budget.txt").read_text()
+    assert "not measured on this card (ytgen commission settles them): servo.sample_period" in budget
+    # The bundled cueing on a bundled motion scores below 1: no such warning.
+    done = _compile(data_path("motions", "tm1.csv"), tmp_path / "tm1")
+    assert "standing still" not in done.stderr

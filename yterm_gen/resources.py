@@ -1,4 +1,4 @@
-"""Finding the bundled data/ and templates/ folders, in an installed wheel or in a checkout."""
+"""Finding the bundled data/, templates/ and docs/ folders, in an installed wheel or in a checkout."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ def resource_dir(kind: str) -> Path:
     Parameters
     ----------
     kind : str
-        ``"data"`` or ``"templates"``.
+        ``"data"``, ``"templates"`` or ``"docs"``.
 
     Returns
     -------

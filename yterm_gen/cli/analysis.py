@@ -40,7 +40,7 @@ def analyze_cmd(runs: tuple[Path, ...], output: Path | None, platform_path: Path
     """Reconstruct what the platform did in a run and score it against the reference vehicle.
 
     RUN is a folder as `ytgen run` writes it (manifest.json, card.log, run.json) with the DAQ
-    file beside it. Writes REPORT/index.html, REPORT/summary.json (schema in docs/analyze.md) and
+    file beside it. Writes REPORT/index.html, REPORT/summary.json (schema in ytgen docs analyze) and
     REPORT/actuators.csv, poses.csv, head_motion.csv, sensor_states.csv (of the first run), all
     at once or not at all. With two runs, the summary and the report add their comparison table.
     """
@@ -81,7 +81,7 @@ def calibrate_cmd(tilts: Path, output: Path, daq_config: Path | None) -> None:
     mean reading as <column> (V). Accelerometers get bias and sensitivity (at least 3 positions
     spanning 0.05 g on their axis; tilt far, or turn the IMU over, for the z axis); gyros, at
     rest, get their bias only. Prints the residuals and
-    writes the DAQ map with the fitted values (status "measured"). See docs/analyze.md.
+    writes the DAQ map with the fitted values (status "measured"). See ytgen docs analyze.
     """
     from yterm_gen.analysis.calibrate import calibrated_daq_toml, fit_tilts
     from yterm_gen.daq_config import default_daq_path, load_daq

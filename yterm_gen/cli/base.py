@@ -86,7 +86,7 @@ def _servo_option(func: Any) -> Any:
     return click.option(
         "--servo", "servo_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
         help="Servo file written by ytgen identify: its amplifier gain, delay, friction and the card's gain "
-             "scale replace the platform file's and card profile's estimates (docs/tune.md).",
+             "scale replace the platform file's and card profile's estimates (ytgen docs tune).",
     )(func)
 
 
@@ -156,7 +156,7 @@ def _output_option(help_text: str) -> Any:
 def main() -> None:
     """Compile, check and analyse Stewart-platform motion for the Yaskawa SMC-2000 card.
 
-    Conventions (frames, units, CSV columns): docs/conventions.md. Exit codes: 0 success,
+    Conventions (frames, units, CSV columns): ytgen docs conventions. Exit codes: 0 success,
     1 bad input or failure, 2 usage error, 3 refused because a platform limit would be
     exceeded, 4 the program does not fit the card.
     """

@@ -29,7 +29,7 @@ from yterm_gen.errors import YtgenError
 @click.option("--state", type=click.Choice(["power-up", "parked"]), default="power-up", show_default=True,
               help="Start as the card powers up (registers 0, motors off, legs sunk onto their lower stops, no "
                    "program or variables), or parked (the same, with the registers reading what homing defines "
-                   "at the stops). Either way, run the homing program before a motion (docs/safety.md).")
+                   "at the stops). Either way, run the homing program before a motion (ytgen docs safety).")
 @click.option("--daq-out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="On exit, write the run's ground truth (truth.csv) and the DAQ file the lab's IMU and sync "
                    "line would have recorded (daq.lvm, per data/daq/colivri-sen.toml) into this folder.")
@@ -147,7 +147,7 @@ def upload_cmd(program: Path, port: str, baud: int | None, reply_timeout: float,
     Upload cannot cause motion: it refuses while a motor is on and the platform is off its park
     (it turns motors off only on the park), halts the card's threads, watches the card's silence
     during the download and stops at the first byte it answers, and compares the card's listing
-    with the file. See docs/safety.md.
+    with the file. See ytgen docs safety.
     """
     from yterm_gen.link.upload import (
         companion_data,
@@ -304,7 +304,7 @@ def commission_cmd(port: str, baud: int | None, output: Path, time_probe_s: floa
     applies on a zero-increment contour, automatic subroutines without thread 0, the limit switches
     (run it with the platform parked) and the program limits. Writes
     a profile whose settled facts say "measured", and a report. Commissioning replaces the card's
-    program with its test programs: upload the motion program afterwards. See docs/commissioning.md.
+    program with its test programs: upload the motion program afterwards. See ytgen docs commissioning.
     """
     from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.link.commission import commission, commissioned_profile, report_text

@@ -32,7 +32,7 @@ def motion() -> None:
 
 @motion.command("list")
 def motion_list() -> None:
-    """List the standard motions that ``ytgen motion generate`` writes."""
+    """List the standard motions that 'ytgen motion generate' writes."""
     from cueing.motion import STANDARD_MOTIONS
 
     for name, fn in STANDARD_MOTIONS.items():
@@ -48,7 +48,7 @@ def motion_list() -> None:
 @click.option("--duration", type=click.FloatRange(10.0, 86400.0), default=None,
               help="For long-drive: its length [s] (default 600).")
 def motion_generate(name: str, output: Path, rate: float, duration: float | None) -> None:
-    """Write the standard motion NAME (see ``ytgen motion list``) as a vehicle motion CSV.
+    """Write the standard motion NAME (see 'ytgen motion list') as a vehicle motion CSV.
 
     Columns: time (s), f_x (m/s^2), f_y, f_z (specific force, +9.81 at rest) and w_x (rad/s),
     w_y, w_z, vehicle axes x forward, y left, z up.
@@ -123,7 +123,7 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
     """Run cueing algorithms on a vehicle motion and score them with the vestibular models.
 
     MOTION is a CSV with time (s), f_x, f_y, f_z (m/s^2 or g) and w_x, w_y, w_z (rad/s or
-    deg/s), or a bundled motion's name (ytgen motion list). Writes OUT/summary.json (schema in docs/simulate.md), OUT/<algorithm>_pose.csv,
+    deg/s), or a bundled motion's name (ytgen motion list). Writes OUT/summary.json (schema in ytgen docs simulate), OUT/<algorithm>_pose.csv,
     OUT/<algorithm>_sensors.csv and OUT/report.html (not with --no-report), all at once or not at
     all, byte-identical for the same input; with a predictive algorithm its solve times go to
     OUT/timings.json. A trajectory that would leave the platform's limits is refused (exit code 3).
@@ -183,13 +183,13 @@ def tune_cueing_cmd(algorithm: str, train: tuple[Path, ...], holdout: tuple[Path
                     search_range: float, jobs: int | None, scheduler: str | None) -> None:
     """Tune a cueing algorithm's parameters on the indicators, judged on held-out motions.
 
-    Minimises the ranking objective J (docs/cueing.md: MAG and VAR totals with missing, spurious
+    Minimises the ranking objective J (ytgen docs cueing: MAG and VAR totals with missing, spurious
     and false cues weighted 2, each against a platform standing still) relative to the starting
     parameters, on the worst training motion, with the peak stroke use kept under the ceiling.
     Writes OUT/<algorithm>.toml (use it with simulate --cueing-params or compile --cueing-params)
     and OUT/summary.json with before/after on the training and held-out motions. Each
     evaluation scores its motions side by side on --jobs processes (or a Dask --scheduler), with
-    the same result as one by one. See docs/cueing.md.
+    the same result as one by one. See ytgen docs cueing.
     """
     from yterm_gen.api import simulation_config
     from yterm_gen.cueing_tune import tune

@@ -66,13 +66,13 @@ from yterm_gen.resources import default_platform_path
               "(needs CD with array arguments, contour.array_arguments in the card profile). auto: inline if it fits.")
 @click.option("--report", is_flag=True, help="For a vehicle motion, also write the cueing report as <name>.report.html.")
 @click.option("--homing", is_flag=True, help="Compile the homing program instead of a motion (no MOTION): it "
-              "defines every leg's register on its lower stop; see docs/safety.md.")
+              "defines every leg's register on its lower stop; see ytgen docs safety.")
 @click.option("--watchdog", "watchdog_s", type=click.FloatRange(0.5, 60.0), default=2.0, show_default=True,
               help="Card watchdog [s]: without a heartbeat from the host for this long the card stops and parks.")
 @click.option("--identify", is_flag=True, help="Compile the commissioning excitation instead of a motion (no "
               "MOTION): identify-leg<N>.dmc for each of --legs, each moving one leg a few mm while the card "
               "records its position, error and torque; run them without a passenger, then ytgen identify "
-              "(docs/tune.md).")
+              "(ytgen docs tune).")
 @click.option("--legs", "legs_spec", default="1,2,3,4,5,6", show_default=True,
               help="With --identify: the legs to excite.")
 @_servo_option
@@ -92,8 +92,8 @@ def compile_cmd(motion_file: Path | None, output: Path, platform_path: Path | No
     ends, no comments), <name>.annotated.txt (the same with comments, for review),
     <name>.manifest.json and <name>.budget.txt, all at once or not at all. Refuses with exit
     code 3 a motion beyond the platform's limits, and with exit code 4 a program that does not
-    fit the card. With --homing, writes the homing program home.dmc (see docs/safety.md); with
-    --identify, the excitation programs identify-leg<N>.* (see docs/tune.md).
+    fit the card. With --homing, writes the homing program home.dmc (see ytgen docs safety); with
+    --identify, the excitation programs identify-leg<N>.* (see ytgen docs tune).
     """
     from yterm_gen.card import default_card_path
     from yterm_gen.compiler.build import CompileOptions, compile_file, compile_homing
@@ -179,7 +179,7 @@ def identify_cmd(runs: tuple[Path, ...], platform_path: Path | None, card_path: 
     inertia, viscous and Coulomb friction and the loop delay (least squares on the torque
     balance, 95 % intervals, residuals). Writes the servo file (the median over the legs, status
     identified, and every leg's fit) all at once or not at all. Refuses a run without the
-    recorded fields or with too little excitation, saying what is missing. See docs/tune.md.
+    recorded fields or with too little excitation, saying what is missing. See ytgen docs tune.
     """
     from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.errors import InputError
@@ -201,7 +201,7 @@ def identify_cmd(runs: tuple[Path, ...], platform_path: Path | None, card_path: 
     result = identify(folders, plat, profile)
     doc = servo_document(result, plat, profile, folders)
     header = [f"ytgen {__version__} identify: actuator model of {plat.name} from {len(folders)} excitation run(s).",
-              "Use it with --servo (compile, tune, emulate, simulate); docs/tune.md."]
+              "Use it with --servo (compile, tune, emulate, simulate); ytgen docs tune."]
 
     atomic_write(output, servo_file_text(doc, header))
     for line in result.lines:

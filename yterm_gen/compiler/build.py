@@ -339,10 +339,25 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
 
         report_html = simulate_report(traj.cueing_doc, traj.cueing_results)
     assumed = profile.assumed()
-    card_warnings = [(f"the card profile {profile.path.name} holds facts the program's safety or its logged data "
-                      f"depend on that are not measured on this card: {', '.join(assumed)}; settle them with ytgen "
-                      "commission (docs/commissioning.md) and compile with --card")] if assumed else []
-    return Compiled(name, files, summary_lines, manifest, report_html, drive_warnings, card_warnings)
+    # Said once, in one line, after the warnings about this motion; the list is in the budget.
+    card_warnings = [(f"{len(assumed)} facts of the card profile {profile.path.name} that the program's safety or "
+                      f"its logged data depend on are not measured on this card (listed in {name}.budget.txt); "
+                      "ytgen commission settles them (ytgen docs commissioning), then compile with --card")
+                     ] if assumed else []
+    if assumed:
+        files[f"{name}.budget.txt"] += ("\nnot measured on this card (ytgen commission settles them): "
+                                        + ", ".join(assumed) + "\n").encode("ascii")
+    cueing_warnings = []
+    if traj.cueing_doc is not None:
+        j = float(traj.cueing_doc["algorithms"][opts.algorithm]["objective"])
+        if j >= 1.0:
+            # The objective's scale: standing still scores 1 (docs/cueing.md).
+            cueing_warnings.append(f"the {opts.algorithm} cueing scores J = {j:.3f} on {path.name}, no better than "
+                                   "the platform standing still (J = 1): the passenger would feel more of what the "
+                                   "vehicle does not do than of what it does; try another --algorithm, or "
+                                   "ytgen tune-cueing (ytgen docs cueing)")
+    return Compiled(name, files, summary_lines, manifest, report_html, cueing_warnings + drive_warnings,
+                    card_warnings)
 
 
 #: Fewest characters one inline segment takes on a program line (``CD 1,1,1,1,1,1;WC``, packed).
