@@ -105,6 +105,13 @@ def scenario(name: str, tmp: Path) -> None:
     feed = record.get("feed") or {}
     print(f"BENCH stream_{name}_status {record['status'].replace(' ', '_')} -  # exit {host.returncode}"
           + (f"; {err.strip().splitlines()[-1]}" if host.returncode and err.strip() else ""))
+    if record["status"] != "done":
+        import shutil
+
+        keep = Path(tempfile.gettempdir()) / f"ytgen-bench-stream-{name}"
+        shutil.rmtree(keep, ignore_errors=True)
+        shutil.copytree(tmp, keep, ignore=shutil.ignore_patterns("truth.csv"))
+        print(f"# errors: {record.get('errors')}; the run is kept in {keep}")
     if name in ("stalls", "long"):
         print(f"BENCH stream_{name}_stalls {len(stalls)} -  # {sum(stalls):.1f} s of SIGSTOP in all")
     print(f"BENCH stream_{name}_fed {feed.get('records')} records")

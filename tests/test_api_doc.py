@@ -20,13 +20,16 @@ PAGE = ROOT / "docs" / "api.md"
 @pytest.mark.skipif(not PAGE.exists(), reason="not in a checkout (the installed-wheel run)")
 def test_the_worked_example_runs_as_written() -> None:
     blocks = re.findall(r"```python\n(.*?)\n```", PAGE.read_text(), re.DOTALL)
-    assert len(blocks) == 1
+    assert len(blocks) == 2  # the worked example, then reading its DAQ file
     scope: dict[str, object] = {}
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(blocks[0], str(PAGE), "exec"), scope)  # noqa: S102 - the documentation's own example
+        for block in blocks:
+            exec(compile(block, str(PAGE), "exec"), scope)  # noqa: S102 - the documentation's own example
     printed = out.getvalue()
     assert "algorithm" in printed and "ssc surge:" in printed and "largest following error" in printed
+    assert re.search(r"\d+ samples over \d+\.\d s, 0 warnings", printed), printed
+    assert "sync (V)" in printed or "(V)" in printed, printed
     work = scope["work"]
     assert isinstance(work, Path)
     for name in ("sim/summary.json", "sim/report.html", "build/tm1.dmc", "run/card.log", "run/daq.lvm",

@@ -368,7 +368,7 @@ def test_arrays_strategy_when_inline_does_not_fit(tmp_path: Path) -> None:
     assert "CD QA[YN],QB[YN],QC[YN],QD[YN],QE[YN],QF[YN]" in program
     assert len(program.split("\r")) - 1 <= 100
     data = (out / "combined.contour.csv").read_text().splitlines()
-    assert data[0] == "QT,QS,QA,QB,QC,QD,QE,QF" and len(data) - 1 == m["contour"]["data"]["count"]
+    assert data[0] == "QT (1),QS (1)," + ",".join(f"Q{a} (counts)" for a in "ABCDEF") and len(data) - 1 == m["contour"]["data"]["count"]
     rows = np.array([[int(v) for v in ln.split(",")] for ln in data[1:]])
     targets = np.array(m["contour"]["boundary_counts"])
     np.testing.assert_array_equal(targets[0] + np.cumsum(rows[:, 2:], axis=0), targets[1:])
@@ -395,8 +395,12 @@ def test_drive_force_warning_names_leg_time_and_force(combined: object) -> None:
 
 def test_compile_names_the_unmeasured_card_facts_it_relies_on(tmp_path: Path, combined: object) -> None:
     w = combined.card_warnings  # type: ignore[attr-defined]
-    assert len(w) == 1 and "behaviour.bg_in_contour" in w[0] and "ytgen commission" in w[0]
-    assert "format.sign_space" not in w[0]  # the log does not depend on it (explicit separators)
+    assert len(w) == 1 and "not measured on this card" in w[0] and "ytgen commission" in w[0]
+    # One line for all of them; their list is in the budget report.
+    budget = combined.files["combined.budget.txt"].decode()  # type: ignore[attr-defined]
+    listed = budget.split("not measured on this card (ytgen commission settles them): ")[1]
+    assert "behaviour.bg_in_contour" in listed and "behaviour.bg_in_contour" not in w[0]
+    assert "format.sign_space" not in listed  # the log does not depend on it (explicit separators)
     # A commissioned profile (every such fact measured) compiles without the warning.
     text = default_card_path().read_text()
     for key in load_card_profile(default_card_path()).assumed():

@@ -59,6 +59,23 @@ def _homed_with_tm1(tmp_path: Path, *compile_args: str, emulate: tuple[str, ...]
     return build, emu
 
 
+def _start_run(build: Path, emu: Emulator, run: Path) -> subprocess.Popen[str]:
+    """``ytgen run`` of tm1 as a process on the emulator, its output piped."""
+    return subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
+                             "--port", emu.port, "-o", str(run), "--yes"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _await_log_lines(run: Path, lines: int, seconds: float = 90.0) -> None:
+    """Until the run's card.log holds ``lines`` log lines (or ``seconds`` have passed)."""
+    import time
+
+    log = run / "card.log"
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < lines):
+        time.sleep(0.05)
+
+
 def test_identification_of_two_legs_in_a_row_at_real_speed(tmp_path: Path) -> None:
     """docs/tune.md step by step: home, then leg 1 and leg 2 uploaded and run one after the other on
     the same card, each excitation's arrays read back at 19 200 baud, then ytgen identify."""
@@ -172,15 +189,11 @@ def test_a_killed_host_leaves_a_run_folder(tmp_path: Path) -> None:
     build, emu = _homed_with_tm1(tmp_path)
     run = tmp_path / "run"
     try:
-        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
-                                 "--port", emu.port, "-o", str(run), "--yes"],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        host = _start_run(build, emu, run)
+        _await_log_lines(run, 40, 60.0)
         log = run / "card.log"
-        end = time.monotonic() + 60
-        while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < 40):
-            time.sleep(0.1)
         host.kill()
-        host.wait(10)
+        host.communicate(timeout=10)
         kept = log.read_text()
         park = json.loads((build / "tm1.manifest.json").read_text())["park"]
         time.sleep(park["watchdog_s"] + park["stop_s"] + 1.0)  # the watchdog, then the descent and the landing
@@ -210,14 +223,9 @@ def test_a_streamed_run_survives_its_host_stopped_for_a_second(tmp_path: Path) -
     build, emu = _homed_with_tm1(tmp_path, "--data", "stream", emulate=("--daq-out", str(tmp_path / "daq")))
     run = tmp_path / "run"
     try:
-        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
-                                 "--port", emu.port, "-o", str(run), "--yes"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        log = run / "card.log"
+        host = _start_run(build, emu, run)
         for lines in (30, 60):  # about 3 s and 8 s into the contour
-            end = time.monotonic() + 90
-            while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < lines):
-                time.sleep(0.05)
+            _await_log_lines(run, lines)
             os.kill(host.pid, signal.SIGSTOP)
             time.sleep(1.2)
             os.kill(host.pid, signal.SIGCONT)
@@ -347,13 +355,8 @@ def test_a_card_reset_behind_a_live_link_is_recognised(tmp_path: Path) -> None:
     build, emu = _homed_with_tm1(tmp_path)
     run = tmp_path / "run"
     try:
-        host = subprocess.Popen([sys.executable, "-m", "yterm_gen", "run", str(build / "tm1.manifest.json"),
-                                 "--port", emu.port, "-o", str(run), "--yes"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        log = run / "card.log"
-        end = time.monotonic() + 60
-        while time.monotonic() < end and (not log.exists() or log.read_text().count("\tL ") < 20):
-            time.sleep(0.1)
+        host = _start_run(build, emu, run)
+        _await_log_lines(run, 20, 60.0)
         emu.proc.send_signal(signal.SIGHUP)
         t_reset = time.monotonic()
         _, err = host.communicate(timeout=60)

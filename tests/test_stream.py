@@ -210,6 +210,23 @@ def test_a_host_stalled_for_a_second_costs_the_run_nothing(streamed: Any) -> Non
     assert 0.5 < feed["margin_min_s"] < streamed.manifest["contour"]["data"]["feed"]["slack_s"]
 
 
+def test_a_feed_that_comes_close_to_running_dry_says_so(streamed: Any) -> None:
+    """Records stop for 2.8 s (the heartbeat goes on, 27 lines of it): the ring carries the run through, and the run
+    record says how close it came."""
+    model, client = _homed("close")
+
+    def stall(k: int) -> None:
+        if k == 40:
+            for _ in range(27):
+                client.send("YHB=20")
+                model.tick(0.1)
+
+    out = _run(client, model, streamed, feed_stall=stall)
+    assert out["status"] == "done", out["run"]
+    assert out["run"]["feed"]["margin_min_s"] < 1.0
+    assert any("the host fell behind the card" in w for w in out["run"]["warnings"]), out["run"]
+
+
 def test_a_feed_that_falls_behind_stops_smoothly_before_the_data_runs_out(streamed: Any) -> None:
     """The host stays alive (its heartbeats reach the card) but writes no record for longer than
     the ring lasts: the card's player stops at the start of the last segment it holds, through

@@ -53,6 +53,7 @@ from yterm_gen.compiler.program import (
     build_program,
     compile_summary,
     contour_csv,
+    contour_notes,
     data_array_names,
     program_budget,
     program_manifest,
@@ -324,7 +325,10 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         f"{name}.budget.txt": budget_report.encode("ascii"),
     }
     if data_csv is not None:
-        files[f"{name}.contour.csv"] = data_csv.encode("ascii")
+        from yterm_gen.tables import CsvFile
+
+        for fname, text in CsvFile(data_csv, contour_notes(name, platform, profile)).files(f"{name}.contour.csv").items():
+            files[fname] = text.encode("ascii")
     if side is not None:
         files[side[0]] = side[1]
     summary_lines = compile_summary(path, name, traj, seg, mode, budget, log, opts, platform)

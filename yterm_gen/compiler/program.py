@@ -65,11 +65,29 @@ def sync_states(seg: Segmentation, sync: SyncPlan) -> NDArray[np.int64]:
     return state
 
 
+#: The contour file's columns: each array's name with its unit, as every ytgen CSV has them.
+CONTOUR_UNITS = {"QT": "1", "QS": "1"}
+
+
 def contour_csv(seg: Segmentation, sync: SyncPlan, platform: Platform) -> str:
+    """``<name>.contour.csv``: one row a segment, its DT exponent (``QT``, the segment lasts 2^QT
+    servo samples), the sync bit's state during it (``QS``) and each leg's increment at its card
+    axis (``Q<axis>``, counts); headers ``name (unit)``."""
     state = sync_states(seg, sync)
     names = data_array_names(platform)
     rows = np.column_stack([seg.exponents, state, seg.increments])
-    return ",".join(names) + "\n" + "".join(",".join(str(int(v)) for v in r) + "\n" for r in rows)
+    header = ",".join(f"{n} ({CONTOUR_UNITS.get(n, 'counts')})" for n in names)
+    return header + "\n" + "".join(",".join(str(int(v)) for v in r) + "\n" for r in rows)
+
+
+def contour_notes(name: str, platform: Platform, profile: CardProfile) -> tuple[str, ...]:
+    """The contour file's sidecar notes: what its columns mean and where it came from."""
+    legs = ", ".join(f"Q{a} leg {k + 1}" for k, a in enumerate(platform.card_axes))
+    return (f"contour data of {name}.dmc (its manifest holds this file's sha256)",
+            f"QT: DT exponent, the segment lasts 2^QT servo samples of {profile['servo.sample_period'] * 1e6:g} us",
+            "QS: the sync output's state during the segment (0 low, 1 high)",
+            f"increments per segment in encoder counts at each leg's card axis: {legs}",
+            f"platform {platform.name}, card {profile.name}")
 
 
 def build_program(templates: dict[str, str], name: str, platform: Platform, profile: CardProfile, gains: Gains,

@@ -51,6 +51,9 @@ NEXT_STEP = {
 }
 #: Heartbeat period: well inside the shortest watchdog the compiler allows (0.5 s).
 HEARTBEAT_S = 0.2
+#: A streamed run whose ring fell below this share of its slack is said to have come close to
+#: running dry (a 1 s stall of the host leaves about 0.7 of the bundled motions' 4 s ring).
+FEED_LOW = 0.25
 
 
 class Interrupted(KeyboardInterrupt):
@@ -566,6 +569,14 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
     record["duration_s"] = clock() - t_start
     if feed is not None:
         record["feed"] = feed.summary()
+        low = record["feed"]["margin_min_s"]
+        slack = float(manifest["contour"]["data"]["feed"]["slack_s"])
+        if low is not None and low < FEED_LOW * slack and status == "done":
+            # Done, but closer to running dry than a host should come: say so before the next run.
+            record.setdefault("warnings", []).append(
+                f"the host fell behind the card: its ring held only {low:.2f} s of contour at the lowest, of "
+                f"{slack:.2f} s; a busier host would have stopped the run (YTGEN FEED LATE): close what else runs "
+                "on this PC, or a higher --baud")
     record["status"] = status
     record["log_lines"] = len(capture.lines)
     log = manifest.get("logging", {})

@@ -208,7 +208,7 @@ def read_contour_data(path: Path) -> tuple[list[str], list[list[int]]]:
 def parse_contour_data(text: str) -> tuple[list[str], list[list[int]]]:
     """A contour data file's text (the arrays and streamed strategies): names, then columns."""
     rows = [ln.split(",") for ln in text.splitlines() if ln.strip()]
-    names = rows[0]
+    names = [h.split("(")[0].strip() for h in rows[0]]  # "QA (counts)": the array's name
     cols = [[int(r[j]) for r in rows[1:]] for j in range(len(names))]
     return names, cols
 
