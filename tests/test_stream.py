@@ -300,7 +300,7 @@ def test_a_cut_line_mid_feed_is_caught_by_the_card_watchdog(streamed: Any) -> No
     assert b"YTGEN PARKED" in model.printed and _parked(model)
 
 
-def _pty_homed_and_uploaded(tmp_path: Path, log: str) -> tuple[Path, Any, threading.Thread]:
+def _pty_homed_and_uploaded(tmp_path: Path, log: str, speed: float = 4.0) -> tuple[Path, Any, threading.Thread]:
     """tm1 streamed (with this log) and the homing program compiled; an emulated card on a real
     pseudo-terminal, homed through it, holding tm1: what a user has before ``ytgen run``."""
     from yterm_gen.emulator.transport import PtyTransport, serve_in_thread
@@ -308,7 +308,7 @@ def _pty_homed_and_uploaded(tmp_path: Path, log: str) -> tuple[Path, Any, thread
     build = tmp_path / "build"
     assert _cli("compile", "tm1", "--data", "stream", "--log", log, "-o", str(build))[0] == 0
     assert _cli("compile", "--homing", "-o", str(build))[0] == 0
-    transport = PtyTransport(build_model({}), speed=4.0)
+    transport = PtyTransport(build_model({}), speed=speed)
     thread = serve_in_thread(transport)
     dev = transport.device
     assert _cli("upload", str(build / "home.dmc"), "--port", dev)[0] == 0
@@ -350,7 +350,9 @@ def test_a_killed_host_over_a_pty_leaves_the_card_to_park(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
-    build, transport, thread = _pty_homed_and_uploaded(tmp_path, "pos@100ms")
+    """The lab's path over a real pseudo-terminal at the card's real speed: homing, then a streamed
+    tm1 fed through ytgen run, then its analysis."""
+    build, transport, thread = _pty_homed_and_uploaded(tmp_path, "pos@100ms", speed=1.0)
     try:
         dev = transport.device
         code, text = _cli("run", str(build / "tm1.manifest.json"), "--port", dev, "-o", str(tmp_path / "r"), "--yes")
@@ -359,7 +361,7 @@ def test_streamed_run_over_a_pty_end_to_end(tmp_path: Path) -> None:
         thread.join(2.0)
     assert code == 0 and "done" in text, text
     record = json.loads((tmp_path / "r" / "run.json").read_text())
-    assert record["feed"]["late"] == 0 and record["feed"]["margin_min_s"] > 0
+    assert record["feed"]["late"] == 0 and record["feed"]["margin_min_s"] > 1.0
     assert (tmp_path / "r" / "feed.csv").exists()
     code, text = _cli("analyze", str(tmp_path / "r"), "-o", str(tmp_path / "report"))
     assert code == 0, text

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -170,7 +171,7 @@ def upload_cmd(program: Path, port: str, baud: int | None, reply_timeout: float,
         axes, park = "".join(doc["platform"]["card_axes"]), doc["park"]
     client, profile = _client(port, baud, reply_timeout)
     total = len(program_lines(text))
-    with client, click.progressbar(length=total, label=f"download {program.name}", file=click.get_text_stream("stderr")) as bar:
+    with client, click.progressbar(length=total, label=f"download {program.name}", file=sys.stderr) as bar:
         last = [0]
 
         def step(done: int, _total: int) -> None:
@@ -224,7 +225,7 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                                     default=False)
 
     with client:
-        with click.progressbar(length=1000, label="run", file=click.get_text_stream("stderr")) as bar:
+        with click.progressbar(length=1000, label="run", file=sys.stderr) as bar:
             state = [0]
 
             def progress(elapsed: float, expected: float) -> None:
