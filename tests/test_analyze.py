@@ -563,3 +563,21 @@ def test_sync_alignment_refuses_a_periodic_match_and_finds_a_prefix() -> None:
     assert fit.matched == card.size and abs(fit.offset_s - 3.0) < 1e-9
     early = align(card[:40], np.concatenate([edges, [edges[-1] + 0.3]]))
     assert early.matched == 40 and abs(early.offset_s - 3.0) < 1e-6
+
+
+def test_a_long_run_gets_a_detail_window_around_its_worst_moment() -> None:
+    """The report of a run over four minutes adds the minute around its largest following error;
+    a short one shows every second in its overview; windows picked are taken as given."""
+    from types import SimpleNamespace
+
+    from yterm_gen.analysis.report import detail_windows
+
+    t = np.arange(0.0, 1800.0, 0.15)
+    err = np.zeros((t.size, 6))
+    err[np.searchsorted(t, 1234.5), 3] = -0.002
+    long_run = SimpleNamespace(actuators=SimpleNamespace(time_s=t, following_error_m=err))
+    (lo, hi), = detail_windows(long_run, None)  # type: ignore[arg-type]
+    assert hi - lo == 60.0 and lo < 1234.5 < hi
+    short = SimpleNamespace(actuators=SimpleNamespace(time_s=t[:1000], following_error_m=err[:1000]))
+    assert detail_windows(short, None) == []  # type: ignore[arg-type]
+    assert detail_windows(long_run, [(10.0, 20.0)]) == [(10.0, 20.0)]  # type: ignore[arg-type]

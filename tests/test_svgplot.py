@@ -54,3 +54,21 @@ def test_bands_lines_gaps_and_escaping() -> None:
     assert "a < b & c" in texts and "title <1>" in texts and "time (s)" in texts
     for line in root.iter(f"{SVG}polyline"):
         assert "nan" not in line.get("points")
+
+
+def test_the_envelope_keeps_every_extreme_a_stride_would_skip() -> None:
+    """A 30-minute trace at 100 Hz with one short spike: every k-th sample misses it, the envelope
+    keeps it, with at most two points a pixel, in time order, and gaps where there are no numbers."""
+    from yterm_gen.svgplot import envelope, screen_stride
+
+    t = np.arange(0.0, 1800.0, 0.01)
+    y = np.sin(t / 10.0)
+    y[123457] = 25.0  # one sample
+    y[50000:50100] = np.nan
+    xs, ys = envelope(t, y, 1000)
+    assert xs.size <= 2 * 1000 and np.all(np.diff(xs) >= 0)
+    assert np.nanmax(ys) == 25.0 and np.nanmin(ys) == pytest.approx(-1.0, abs=1e-6)
+    assert np.nanmax(y[screen_stride(y.size, 1000)]) < 2.0  # what the stride drew
+    assert np.isnan(ys).any()  # the gap stays a gap
+    short_x, _ = envelope(t[:1500], y[:1500], 1000)
+    assert short_x.size == 1500  # nothing to thin

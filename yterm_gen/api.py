@@ -335,8 +335,11 @@ class Analysis:
         """Reference and per-source sensor-states (sensor_states.csv)."""
         return self._table("sensor_states.csv", run)
 
-    def write(self, folder: str | Path) -> list[str]:
-        """Write what ``ytgen analyze`` writes into ``folder`` (all files or none); returns their names."""
+    def write(self, folder: str | Path, windows: Sequence[tuple[float, float]] | None = None) -> list[str]:
+        """Write what ``ytgen analyze`` writes into ``folder`` (all files or none); returns their names.
+
+        ``windows``: detail windows of the report [s, contour time], besides the whole run (a run
+        over four minutes gets the minute of its largest following error by default)."""
         from yterm_gen.analysis.report import html_report
         from yterm_gen.tables import staged_outputs
 
@@ -344,7 +347,8 @@ class Analysis:
             (stage / "summary.json").write_text(json.dumps(self.summary, indent=2, sort_keys=True) + "\n")
             for name, text in self.files(0).items():
                 (stage / name).write_text(text)
-            (stage / "index.html").write_text(html_report(self.summary, self.runs))
+            (stage / "index.html").write_text(html_report(self.summary, self.runs,
+                                                          list(windows) if windows else None))
             names = sorted(p.name for p in stage.iterdir())
         return names
 

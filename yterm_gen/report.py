@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cueing.indicators import classify
-from yterm_gen.svgplot import CYCLE, Band, Line, Panel, figure, screen_stride
+from yterm_gen.svgplot import CYCLE, Band, Line, Panel, envelope, figure, screen_stride
 from yterm_gen.tables import no_negative_zero
 
 if TYPE_CHECKING:
@@ -76,15 +76,17 @@ def sensor_state_items(time_s: FloatArray, s_ref: FloatArray, s_sim: FloatArray,
     Returns
     -------
     items : list
-        The shaded regions, then the two lines (also the legend's entries).
+        The shaded regions (at the screen's resolution), then the two lines (with every
+        extreme: :func:`~yterm_gen.svgplot.envelope`), also the legend's entries.
     """
-    cls = classify(s_ref, s_sim, margin)
-    lo = np.minimum(s_ref, s_sim)
-    hi = np.maximum(s_ref, s_sim)
-    items: list[Line | Band] = [Band(time_s, lo, hi, cls == c, color, name, alpha)
+    j = screen_stride(time_s.size)
+    cls = classify(s_ref[j], s_sim[j], margin)
+    lo = np.minimum(s_ref[j], s_sim[j])
+    hi = np.maximum(s_ref[j], s_sim[j])
+    items: list[Line | Band] = [Band(time_s[j], lo, hi, cls == c, color, name, alpha)
                                 for c, color, alpha, name in CLASS_SHADES]
-    items += [Line(time_s, s_ref, "black", "vehicle (reference)", 1.3),
-              Line(time_s, s_sim, CYCLE[0], label, 1.1, "5,3")]
+    items += [Line(*envelope(time_s, s_ref), "black", "vehicle (reference)", 1.3),
+              Line(*envelope(time_s, s_sim), CYCLE[0], label, 1.1, "5,3")]
     return items
 
 
@@ -148,8 +150,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             col = (0 if prefix == "oto" else 3) + k
             panels = []
             for res in results:
-                j = screen_stride(res.run.time_s.size)
-                items = sensor_state_items(res.run.time_s[j], res.run.s_ref[j, col], res.run.s_sim[j, col], margin,
+                items = sensor_state_items(res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col], margin,
                                            "simulator (the panel's algorithm)")
                 panels.append(Panel(items, f"{prefix}_{axis} ({unit})", f"{res.name}: {organ.lower()} {axis}"))
             parts.append(figure(panels, xlabel="time (s)", legend=panels[0].items, alt=f"{organ} {axis}",
@@ -159,10 +160,9 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
     dofs = (("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"), ("yaw", "deg"))
     traj = [Panel([], f"{name} ({dof_unit})") for name, dof_unit in dofs]
     for i, res in enumerate(results):
-        j = screen_stride(res.run.time_s.size)
         for k in range(6):
-            values = res.run.position_m[j, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[j, k - 3])
-            traj[k].items.append(Line(res.run.time_s[j], values, CYCLE[i % len(CYCLE)], res.name, 1.2))
+            values = res.run.position_m[:, k] * 1000 if k < 3 else np.degrees(res.run.attitude_rad[:, k - 3])
+            traj[k].items.append(Line(*envelope(res.run.time_s, values), CYCLE[i % len(CYCLE)], res.name, 1.2))
     parts.append("<p>Position of the rotation centre and attitude of the top platform, from home.</p>")
     parts.append(figure(traj, xlabel="time (s)", legend=traj[0].items, alt="platform trajectory", panel_px=95))
 

@@ -33,6 +33,33 @@ def screen_stride(n: int, width_px: int = WIDTH_PX) -> slice:
     return slice(None, None, max(1, -(-n // (2 * width_px))))
 
 
+def envelope(x: FloatArray, y: FloatArray, width_px: int = WIDTH_PX) -> tuple[FloatArray, FloatArray]:
+    """A line decimated for a figure ``width_px`` wide without losing its extremes: in each of
+    ``width_px`` bins its smallest and its largest sample, in time order (a 30-minute run's one
+    bad second stays visible, which every k-th sample would skip). A bin holding a sample that is
+    not a number gives a gap (missing data stays visible too, a pixel wide at least)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = y.size
+    k = -(-n // width_px) if n else 1
+    if k <= 2:
+        return x, y
+    bins = -(-n // k)
+    pad = bins * k - n
+    yy = np.concatenate([y, np.full(pad, np.nan)]).reshape(bins, k)
+    finite = np.isfinite(yy)
+    lo = np.argmin(np.where(finite, yy, np.inf), axis=1)
+    hi = np.argmax(np.where(finite, yy, -np.inf), axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    base = np.arange(bins) * k
+    idx = np.column_stack([base + first, base + second]).ravel()
+    has = np.repeat(finite.all(axis=1), 2)
+    has[-2:] = finite[-1, : k - pad].all() if pad else has[-2:]
+    idx = np.minimum(idx, n - 1)
+    ys = np.where(has, y[idx], np.nan)
+    return x[idx], ys
+
+
 @dataclass
 class Line:
     """A line through ``(x, y)``."""

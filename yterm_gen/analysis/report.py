@@ -9,7 +9,7 @@ import numpy as np
 
 from yterm_gen.analysis.pipeline import CHANNELS, RunAnalysis
 from yterm_gen.report import html_page, html_table, indicator_units, sensor_state_items
-from yterm_gen.svgplot import CYCLE, Line, Panel, figure, screen_stride
+from yterm_gen.svgplot import CYCLE, Line, Panel, envelope, figure
 from yterm_gen.tables import csv_file
 
 POSE = [("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad")]
@@ -55,22 +55,39 @@ def csv_files(res: RunAnalysis) -> dict[str, str]:
     return out
 
 
-def _figures(res: RunAnalysis) -> list[str]:
+#: A run longer than this [s] gets detail windows besides its overview (the longest following
+#: error's unless the user picks them: ``ytgen analyze --window A:B``).
+LONG_RUN_S = 240.0
+#: The automatic detail window's length [s].
+DETAIL_S = 60.0
+
+
+def _span(t: Any, window: tuple[float, float] | None) -> slice:
+    """The samples of sorted times ``t`` inside ``window`` (all of them for None)."""
+    if window is None:
+        return slice(None)
+    return slice(int(np.searchsorted(t, window[0], "left")), int(np.searchsorted(t, window[1], "right")))
+
+
+def _figures(res: RunAnalysis, window: tuple[float, float] | None = None) -> list[str]:
     a = res.actuators
     parts = []
-    ka, kg = screen_stride(a.time_s.size), screen_stride(res.grid_s.size)
+    sa, sg = _span(a.time_s, window), _span(res.grid_s, window)
+    ta, tg = a.time_s[sa], res.grid_s[sg]
+    if ta.size < 2 or tg.size < 2:
+        return ["<p>No logged samples in this window.</p>"]
     legs = [Panel([], "length [mm]"), Panel([], "following error [mm]")]
     for i in range(6):
-        legs[0].items.append(Line(a.time_s[ka], a.lengths_m[ka, i] * 1e3, CYCLE[i], f"leg {i + 1}"))
-        legs[1].items.append(Line(a.time_s[ka], a.following_error_m[ka, i] * 1e3, CYCLE[i], f"leg {i + 1}"))
+        legs[0].items.append(Line(*envelope(ta, a.lengths_m[sa, i] * 1e3), CYCLE[i], f"leg {i + 1}"))
+        legs[1].items.append(Line(*envelope(ta, a.following_error_m[sa, i] * 1e3), CYCLE[i], f"leg {i + 1}"))
     parts.append("<h3>Actuators (thesis Figures 2.7, 2.8)</h3>"
                  + figure(legs, xlabel="time [s]", legend=legs[0].items, alt="leg lengths and following errors",
                           panel_px=190))
     pose = []
     for k, (n, u) in enumerate(POSE):
         scale, unit = (1e3, "mm") if u == "m" else (np.degrees(1.0), "deg")
-        pose.append(Panel([Line(a.time_s[ka], a.commanded_poses[ka, k] * scale, "black", "commanded", 1.0, "5,3"),
-                           Line(a.time_s[ka], a.measured_poses[ka, k] * scale, CYCLE[0], "measured", 1.0)],
+        pose.append(Panel([Line(*envelope(ta, a.commanded_poses[sa, k] * scale), "black", "commanded", 1.0, "5,3"),
+                           Line(*envelope(ta, a.measured_poses[sa, k] * scale), CYCLE[0], "measured", 1.0)],
                           f"{n} [{unit}]"))
     parts.append("<h3>Pose (thesis Figures 2.9, 2.10)</h3>"
                  + figure(pose, xlabel="time [s]", legend=pose[0].items, alt="commanded and measured pose",
@@ -79,8 +96,8 @@ def _figures(res: RunAnalysis) -> list[str]:
     for k in range(6):
         lines = []
         for c, hm in enumerate(h for h in (res.commanded, res.kinematic, res.imu) if h is not None):
-            v = hm.specific_force[kg, k] if k < 3 else np.degrees(hm.angular_rate[kg, k - 3])
-            lines.append(Line(res.grid_s[kg], v, "black" if c == 0 else CYCLE[c - 1], hm.source, 1.0,
+            v = hm.specific_force[sg, k] if k < 3 else np.degrees(hm.angular_rate[sg, k - 3])
+            lines.append(Line(*envelope(tg, v), "black" if c == 0 else CYCLE[c - 1], hm.source, 1.0,
                               "5,3" if c == 0 else ""))
         head.append(Panel(lines, f"f_{'xyz'[k]} [m/s2]" if k < 3 else f"w_{'xyz'[k - 3]} [deg/s]"))
     parts.append("<h3>Motion at the head (thesis Figures 2.11, 2.12)</h3>"
@@ -90,20 +107,35 @@ def _figures(res: RunAnalysis) -> list[str]:
         source = "imu" if "imu" in res.states else "kinematics"
         unit = res.unit
         states = []
+        ref, sim = res.s_ref[sg], res.states[source][sg]
         for k, ch in enumerate(CHANNELS):
             margin = res.margins[0] if k < 3 else res.margins[1]
             organ = "otolith" if k < 3 else "canal"
-            states.append(Panel(sensor_state_items(res.grid_s[kg], res.s_ref[kg, k], res.states[source][kg, k], margin,
-                                                   f"platform ({source})"),
-                                f"{ch} [{unit}]", f"{organ} {ch[-1]} (margin {margin:g} {unit})"))
+            items = sensor_state_items(tg, ref[:, k], sim[:, k], margin, f"platform ({source})")
+            states.append(Panel(items, f"{ch} [{unit}]", f"{organ} {ch[-1]} (margin {margin:g} {unit})"))
         parts.append(f"<h3>Sensor-states ({source}-based) against the reference vehicle</h3>"
                      + figure(states, xlabel="time [s]", legend=states[0].items, alt="sensor-states", panel_px=95,
                               titled=True))
     return parts
 
 
-def html_report(doc: dict[str, Any], results: list[RunAnalysis]) -> str:
-    """``index.html``: per run the alignment, error tables, figures and indicator tables."""
+def detail_windows(res: RunAnalysis, picked: list[tuple[float, float]] | None) -> list[tuple[float, float]]:
+    """The detail windows of a run's report: those picked, else for a long run the minute around
+    its largest following error (none for a short one: the overview shows every second)."""
+    if picked:
+        return list(picked)
+    t = res.actuators.time_s
+    if t.size < 2 or t[-1] - t[0] <= LONG_RUN_S:
+        return []
+    worst = int(np.nanargmax(np.abs(res.actuators.following_error_m).max(axis=1)))
+    lo = min(max(float(t[worst]) - DETAIL_S / 2, float(t[0])), float(t[-1]) - DETAIL_S)
+    return [(round(lo, 1), round(lo + DETAIL_S, 1))]
+
+
+def html_report(doc: dict[str, Any], results: list[RunAnalysis],
+                windows: list[tuple[float, float]] | None = None) -> str:
+    """``index.html``: per run the alignment, error tables, figures (the whole run, then each
+    detail window: ``windows``, or :func:`detail_windows`' choice) and indicator tables."""
     body = []
     for run, res in zip(doc["runs"], results, strict=True):
         body.append(f"<h2>Run {html.escape(run['folder'])}: program {html.escape(run['program']['name'])}</h2>")
@@ -132,14 +164,24 @@ def html_report(doc: dict[str, Any], results: list[RunAnalysis]) -> str:
         dk = run["direct_kinematics"]
         body.append(f"<p>Direct kinematics: {dk['samples']} samples, at most {dk['iterations_max']} iterations, "
                     f"residual at most {dk['residual_max_m']:.2e} m, {dk['failures']} failures.</p>")
+        body.append(f"<h2>The whole run ({res.actuators.time_s[0]:.0f} to {res.actuators.time_s[-1]:.0f} s)</h2>")
         body.extend(_figures(res))
+        chosen = detail_windows(res, windows)
+        for w in chosen:
+            body.append(f"<h2>Detail, {w[0]:g} to {w[1]:g} s</h2>")
+            body.extend(_figures(res, w))
+        if chosen and not windows:
+            body.append(f"<p>The detail window above holds the run's largest following error; pick others with "
+                        f"<code>ytgen analyze {html.escape(run['folder'])} --window A:B</code> (seconds, repeatable).</p>")
         mu, vu = indicator_units(res.unit) if res.s_ref is not None else ("", "")
         for name, rows in run["indicators"].items():
+            # Every class the figures shade, in the simulate report's order and names.
             body.append(f"<h3>Indicators ({html.escape(name)}-based motion; thesis Table 3.3)</h3>" + html_table(
-                ["sensor", "axis", f"MAG false ({mu})", f"MAG scaled ({mu})", f"VAR false ({vu})",
-                 f"VAR scaled ({vu})"],
-                [[r["sensor"], r["axis"], r["mag_false"], r["mag_scaled"], r["var_false"], r["var_scaled"]]
-                 for r in rows], "{:.3f}"))
+                ["sensor", "axis", f"MAG false ({mu})", f"MAG spurious ({mu})", f"MAG scaled ({mu})",
+                 f"MAG missing ({mu})", f"VAR false ({vu})", f"VAR spurious ({vu})", f"VAR scaled ({vu})",
+                 f"VAR missing ({vu})"],
+                [[r["sensor"], r["axis"], r["mag_false"], r["mag_spurious"], r["mag_scaled"], r["mag_missing"],
+                  r["var_false"], r["var_spurious"], r["var_scaled"], r["var_missing"]] for r in rows], "{:.3f}"))
     if doc["comparison"]:
         body.append("<h2>Comparison, (A - B) / A [%], positive = second run better; n/a where A is 0</h2>"
                     + html_table(["source", "sensor", "axis", "MAG false %", "MAG scaled %", "VAR false %",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -34,9 +35,13 @@ from yterm_gen.cli.base import (
               help="CSV DAQ files: lines to skip before the column names.")
 @click.option("--csv-time-column", default="time", show_default=True,
               help="CSV DAQ files: the time column, in seconds.")
+@click.option("--window", "windows", multiple=True, callback=lambda ctx, param, value: tuple(_window(v) for v in value),
+              metavar="A:B", help="A detail window of the report, from A to B seconds of contour time, besides the "
+                                  "whole run (repeatable). Default: a run over four minutes gets the minute around "
+                                  "its largest following error.")
 def analyze_cmd(runs: tuple[Path, ...], output: Path | None, platform_path: Path | None, daq_files: tuple[Path, ...],
                 daq_config: Path | None, cutoff_hz: float, csv_decimal: str, csv_delimiter: str | None,
-                csv_header_lines: int, csv_time_column: str) -> None:
+                csv_header_lines: int, csv_time_column: str, windows: tuple[tuple[float, float], ...]) -> None:
     """Reconstruct what the platform did in a run and score it against the reference vehicle.
 
     RUN is a folder as `ytgen run` writes it (manifest.json, card.log, run.json) with the DAQ
@@ -57,7 +62,7 @@ def analyze_cmd(runs: tuple[Path, ...], output: Path | None, platform_path: Path
                          csv={"decimal": csv_decimal, "delimiter": csv_delimiter, "header_lines": csv_header_lines,
                               "time_column": csv_time_column})
     out = output or runs[0] / "report"
-    result.write(out)
+    result.write(out, windows)
     doc = result.summary
     for run in doc["runs"]:
         for w in run["warnings"]:
@@ -67,6 +72,16 @@ def analyze_cmd(runs: tuple[Path, ...], output: Path | None, platform_path: Path
                    f"up to {fe * 1e3:.3f} mm" + (f", DAQ aligned with {run['alignment']['jitter_rms_s'] * 1e3:.3f} ms "
                                                  "rms jitter" if run["alignment"] else ", no DAQ file"))
     click.echo(f"-> {out}/index.html, summary.json")
+
+
+def _window(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise click.BadParameter(f"expected A:B in seconds, such as 600:660, got {text!r}", param_hint="--window") from None
+    if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a < b):
+        raise click.BadParameter(f"expected 0 <= A < B, got {text!r}", param_hint="--window")
+    return a, b
 
 
 @main.command("calibrate")
