@@ -10,7 +10,11 @@ Scenarios (``--scenario NAME``, repeatable; default: stalls, busy, speed10):
 * ``speed10``: the same drive on an emulator ten times faster than the card;
 * ``long``: a 30-minute drive at the card's speed (about 32 minutes).
 
-Each drive is compiled as ``ytgen compile`` does with no options (``auto``: streamed), the card
+The emulator runs at a higher priority than everything else (``nice -5`` where allowed): it
+stands in for the card, which is a machine of its own, and an emulator starved of CPU is a card
+whose clock stalls (measured: two seconds without a reply or a log line while a test suite and
+another emulation shared the two cores, and the host's reply timeout ended the run). Each drive
+is compiled as ``ytgen compile`` does with no options (``auto``: streamed), the card
 homed by its homing program, and the run analyzed with the DAQ file the emulator writes. Printed
 per scenario: records fed, records late, the smallest and 1st-percentile margin (contour time
 the card's ring held beyond the segment playing, at the host's polls), the run's status, the
@@ -45,6 +49,13 @@ def _ytgen(*args: str) -> subprocess.CompletedProcess[str]:
     return done
 
 
+def _card_priority(pid: int) -> None:
+    import contextlib
+
+    with contextlib.suppress(OSError):
+        os.setpriority(os.PRIO_PROCESS, pid, -5)
+
+
 def _stalls(pid: int, stop: threading.Event) -> list[float]:
     """Stop the host once a minute, 0.5 s and 1 s alternately, until ``stop``."""
     done = []
@@ -73,9 +84,12 @@ def scenario(name: str, tmp: Path) -> None:
           f"{data['feed']['slack_s']:.2f} s of contour at least")
     print(f"BENCH stream_{name}_line_use {data['feed']['worst_window_use'] * 100:.0f} %  # busiest half ring, "
           f"{data['feed']['chars_per_s']:.0f} chars/s to the card")
+    # The emulator stands in for the card, a machine of its own: it runs ahead of the host's other
+    # work (nice -5, where allowed), so that a loaded host slows the host, not the card's clock.
     emu = subprocess.Popen([sys.executable, "-m", "yterm_gen", "emulate", "--tcp", "127.0.0.1:0", "--speed",
                             f"{speed:g}", "--daq-out", str(daq)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                            text=True)
+    _card_priority(emu.pid)
     burners: list[subprocess.Popen[bytes]] = []
     try:
         port = (emu.stdout.readline() if emu.stdout else "").strip()

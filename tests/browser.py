@@ -53,7 +53,7 @@ def reports(folder: Path) -> dict[str, Path]:
     program.write(folder / "build")
     out["compile"] = folder / "build" / "tm1.report.html"
     api.run_emulated(program, folder / "run")
-    api.analyze(folder / "run").write(folder / "analyze")
+    api.analyze(folder / "run").write(folder / "analyze", windows=[(4.0, 8.0)])
     out["analyze"] = folder / "analyze" / "index.html"
     result = CliRunner().invoke(main, ["tune", "-o", str(folder / "tune")])
     if result.exit_code != 0:

@@ -26,6 +26,7 @@ def _locale(text: str) -> str:
     return "\n".join(line.replace(",", ";").replace(".", ",") for line in text.splitlines()) + "\n"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("variant", "said"), [
     ("bom", None),
     ("locale", "read as ';'-separated with decimal commas"),

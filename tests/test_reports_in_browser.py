@@ -42,5 +42,10 @@ def test_reports_render_in_chromium(tmp_path: Path) -> None:
         assert ink.mean() > 0.01, (name, "the page is nearly blank")
     sim = (tmp_path / "pages" / "simulate" / "report.html").read_text()
     assert "MAG false (spikes)" in sim and "VAR false (spikes/s)" in sim
+    # The analysis has the simulate report's classes, and its detail window after the whole run.
+    ana = (tmp_path / "pages" / "analyze" / "index.html").read_text()
+    assert "MAG spurious (spikes)" in ana and "VAR missing (spikes/s)" in ana
+    assert ana.index("<h2>The whole run") < ana.index("<h2>Detail, 4 to 8 s</h2>")
+    assert ana.count("from home.</p>") == 2  # the pose from home, as simulate draws it
     tune = (tmp_path / "pages" / "tune" / "report.html").read_text()
     assert "smallest gamma (pointwise)" not in tune or "= inf" not in tune

@@ -490,6 +490,7 @@ def _damaged(client: CardClient, damage: Any) -> None:
     port.write = lambda data: write(damage(bytes(data)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("case", "status"), [
     ("check digit", "fault: YTGEN FEED BAD"),   # a record's value changed: its check fails on the card
     ("lost digit", "fault: YTGEN FEED BAD"),    # a byte of a value lost

@@ -203,6 +203,9 @@ class RunAnalysis:
     coverage: float = 1.0
     #: How the card said the run ended (:func:`run_ending`), None if it did not say.
     ending: dict[str, Any] | None = None
+    #: The platform's home pose (x, y, z, roll, pitch, yaw), which the report's figures measure
+    #: the pose from, as the simulate report does.
+    home_pose: FloatArray | None = None
 
 
 def _grid(reference: dict[str, FloatArray] | None, command: Command) -> FloatArray:
@@ -300,7 +303,7 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
             scores[name] = {ch: channel_scores(s_ref[:, k], s[:, k], gdt, margins[0] if k < 3 else margins[1])
                             for k, ch in enumerate(CHANNELS)}
     return RunAnalysis(inputs, clock, act, grid, commanded, kin, imu, fit, s_ref, states, scores, margins, unit,
-                       float(covered.mean()), ending)
+                       float(covered.mean()), ending, np.asarray(platform.geometry.home_pose, dtype=np.float64))
 
 
 def run_ending(messages: list[str], clock: ClockFit, command: Command) -> dict[str, Any] | None:

@@ -84,12 +84,17 @@ def _figures(res: RunAnalysis, window: tuple[float, float] | None = None) -> lis
                  + figure(legs, xlabel="time [s]", legend=legs[0].items, alt="leg lengths and following errors",
                           panel_px=190))
     pose = []
+    home = res.home_pose if res.home_pose is not None else np.zeros(6)
     for k, (n, u) in enumerate(POSE):
         scale, unit = (1e3, "mm") if u == "m" else (np.degrees(1.0), "deg")
-        pose.append(Panel([Line(*envelope(ta, a.commanded_poses[sa, k] * scale), "black", "commanded", 1.0, "5,3"),
-                           Line(*envelope(ta, a.measured_poses[sa, k] * scale), CYCLE[0], "measured", 1.0)],
+        pose.append(Panel([Line(*envelope(ta, (a.commanded_poses[sa, k] - home[k]) * scale), "black", "commanded",
+                                1.0, "5,3"),
+                           Line(*envelope(ta, (a.measured_poses[sa, k] - home[k]) * scale), CYCLE[0], "measured",
+                                1.0)],
                           f"{n} [{unit}]"))
+    # From home, as the simulate report's trajectory: the same axes read the same in both.
     parts.append("<h3>Pose (thesis Figures 2.9, 2.10)</h3>"
+                 "<p>Position of the rotation centre and attitude of the top platform, from home.</p>"
                  + figure(pose, xlabel="time [s]", legend=pose[0].items, alt="commanded and measured pose",
                           panel_px=95))
     head = []
