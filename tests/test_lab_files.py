@@ -159,3 +159,18 @@ def test_compile_says_what_matters_first_and_the_card_facts_once(tmp_path: Path)
     # The bundled cueing on a bundled motion scores below 1: no such warning.
     done = _compile(data_path("motions", "tm1.csv"), tmp_path / "tm1")
     assert "standing still" not in done.stderr
+
+
+def test_simulate_and_analyze_name_the_same_quantities_alike(tmp_path: Path) -> None:
+    """The sensor-states of the vehicle and of the planned platform motion carry the same column
+    names in simulate's <algorithm>_sensors.csv and in analyze's sensor_states.csv."""
+    import pandas as pd
+
+    from yterm_gen import api
+
+    api.simulate("tm1", ["ssc"]).write(tmp_path / "sim", report=False)
+    api.run_emulated(api.compile_motion("tm1"), tmp_path / "run", daq=False)
+    api.analyze(tmp_path / "run").write(tmp_path / "rep")
+    sim = set(pd.read_csv(tmp_path / "sim" / "ssc_sensors.csv").columns)
+    ana = set(pd.read_csv(tmp_path / "rep" / "sensor_states.csv").columns)
+    assert sim <= ana and "oto_y reference (spikes/s)" in sim and "scc_z planned (spikes/s)" in sim, (sim, ana)

@@ -666,12 +666,16 @@ def pose_csv(res: AlgorithmResult) -> CsvFile:
 
 
 def sensors_csv(res: AlgorithmResult, unit: str) -> CsvFile:
-    """CSV of reference and simulator sensor-states (``<algorithm>_sensors.csv``)."""
+    """CSV of reference and simulator sensor-states (``<algorithm>_sensors.csv``), named as
+    ``ytgen analyze``'s sensor_states.csv names them: ``oto_x reference``, and ``oto_x planned``
+    for the platform's motion the cueing plans (what a compiled program's analysis calls planned)."""
     u = "spikes/s" if unit == "spikes/s" else "1"
-    headers = ["time (s)"] + [f"ref_{c} ({u})" for c in CHANNELS] + [f"sim_{c} ({u})" for c in CHANNELS]
+    headers = (["time (s)"] + [f"{c} reference ({u})" for c in CHANNELS]
+               + [f"{c} planned ({u})" for c in CHANNELS])
     cols = [res.run.time_s, *res.run.s_ref.T, *res.run.s_sim.T]
     return csv_file(headers, cols, ["%.4f"] + ["%.6f"] * 12,
-                          [f"ytgen: sensor-states, vehicle (ref) and simulator (sim), {ALGORITHM_NAMES[res.name]}"])
+                          [(f"ytgen: sensor-states, vehicle (reference) and the platform's motion the cueing "
+                            f"plans (planned), {ALGORITHM_NAMES[res.name]}")])
 
 
 def terminal_table(doc: dict[str, Any]) -> list[str]:
