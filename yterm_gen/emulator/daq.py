@@ -70,11 +70,9 @@ def run_truth(model: CardModel, platform: Platform, imu_position_m: FloatArray, 
     truth : RunTruth
         Arrays at every recorded sample.
     """
-    if model.truth_every != 1 or len(model.truth) < 10:
+    samples, cmd, true = model.truth_arrays()
+    if model.truth_every != 1 or samples.size < 10:
         raise YtgenError("the emulated card did not record its ground truth at every sample (truth_every = 1)")
-    samples = np.array([s for s, _, _ in model.truth])
-    cmd = np.array([c for _, c, _ in model.truth])
-    true = np.array([t for _, _, t in model.truth])
     t = samples * model.dt
     fk = forward_kinematics(platform.encoder.to_lengths(true), platform.geometry)
     if not fk.converged.all():

@@ -16,6 +16,7 @@ modelled and on which source.
 
 from __future__ import annotations
 
+from array import array
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -112,7 +113,11 @@ class CardModel(Interpreter):
         self.played_segments: list[tuple[int, list[int]]] = []
         self.output_log: list[tuple[int, int]] = []  # (sample, port value) on every change
         self.errors: list[str] = []
-        self.truth: list[tuple[int, list[float], list[float]]] = []  # (sample, commanded, true counts)
+        # The ground truth, in flat buffers (a 30-minute run records 1.8 million samples: as Python
+        # tuples and lists they made the garbage collector stop the card for seconds, measured).
+        self._truth_samples = array("q")
+        self._truth_commanded = array("d")
+        self._truth_true = array("d")
         self.truth_every = 0
         self.contour_start_sample: int | None = None
         self.rec_arrays: list[str] = []
@@ -329,9 +334,23 @@ class CardModel(Interpreter):
         if self._record_after:
             self._record()
         if self.truth_every and self.sample % self.truth_every == 0:
-            self.truth.append((self.sample, [self.axes[a].commanded for a in self.leg_axes],
-                               [self._true_counts(self.axes[a]) for a in self.leg_axes]))
+            self._truth_samples.append(self.sample)
+            self._truth_commanded.extend([self.axes[a].commanded for a in self.leg_axes])
+            self._truth_true.extend([self._true_counts(self.axes[a]) for a in self.leg_axes])
         self.sample += 1
+
+    def truth_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ground truth: recorded samples, commanded and true counts (samples x legs)."""
+        k = len(self.leg_axes)
+        samples = np.array(self._truth_samples, dtype=np.int64)
+        return (samples, np.array(self._truth_commanded, dtype=np.float64).reshape(samples.size, k),
+                np.array(self._truth_true, dtype=np.float64).reshape(samples.size, k))
+
+    @property
+    def truth(self) -> list[tuple[int, list[float], list[float]]]:
+        """The ground truth as (sample, commanded counts, true counts) rows (built when asked)."""
+        samples, cmd, true = self.truth_arrays()
+        return [(int(s), list(c), list(t)) for s, c, t in zip(samples, cmd, true, strict=True)]
 
     def _load_counts(self, ax: Axis) -> float:
         """Where the load model sees a leg: its command while servoing (smooth), else where it is."""
