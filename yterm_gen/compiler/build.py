@@ -477,8 +477,7 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
         cap = profile["serial.utilisation_max"]
         while True:
             sync0 = plan_sync(seg.boundaries, sp, opts.sync_period_s, opts.bit_run, opts.bit_sync, profile)
-            ring = ring_size(float((1 << int(seg.exponents.min())) * sp), profile,
-                             int(profile["arrays.elements"]), len(names))
+            ring = ring_size(float((1 << int(seg.exponents.min())) * sp), int(profile["arrays.elements"]), len(names))
             feed = plan_feed(seg.exponents, sync_states(seg, sync0), seg.increments,
                              names, ring, profile)
             if feed.worst_window_use <= cap:

@@ -79,7 +79,7 @@ def ring_names(card_axes: list[str] | tuple[str, ...]) -> list[str]:
     return ["QT", "QS"] + [f"Q{a}" for a in card_axes] + ["QK"]
 
 
-def ring_size(shortest_s: float, profile: CardProfile, elements_free: int, arrays: int) -> int:
+def ring_size(shortest_s: float, elements_free: int, arrays: int) -> int:
     """Records in the ring: a power of two holding :data:`RING_SLACK_S` of the shortest
     segments, within the card's array memory (``elements_free`` elements for ``arrays`` arrays)."""
     want = max(RING_MIN, 1 << math.ceil(math.log2(max(RING_SLACK_S / shortest_s, 1.0))))
@@ -125,7 +125,8 @@ def record_lines(k: int, ring: int, exponent: int, state: int, increments: list[
 
 def feed_records(exponents: NDArray[np.int64], states: NDArray[np.int64], increments: NDArray[np.int64],
                  names: list[str], ring: int, line_chars: int) -> list[list[str]]:
-    """Every record's lines, in order (``increments``: one row per record, legs in card-axis order)."""
+    """Every record's lines, in order (``increments``: one row per record, leg 1 first, as the
+    ring's arrays after ``QT`` and ``QS``)."""
     return [record_lines(k, ring, int(exponents[k]), int(states[k]), [int(v) for v in increments[k]], names,
                          line_chars, (int(exponents[k - ring]), int(states[k - ring])) if k >= ring else None)
             for k in range(exponents.size)]
@@ -195,7 +196,7 @@ def stream_dt_min(profile: CardProfile, n_legs: int) -> int:
 def player_setup(names: list[str], ring: int) -> list[str]:
     """Statements that make the ring (in the program, before anything moves): free and dimension
     its arrays (``DA`` of an array that does not exist is accepted, ``behaviour.da_undefined``),
-    and zero the counters the host and the watchdog read."""
+    and zero the counters: records written (the host sets it) and played (the player keeps it)."""
     return ["DA " + ",".join(f"{n}[]" for n in names)] + [f"DM {n}[{ring}]" for n in names] + ["YRW=0;YRP=0"]
 
 
