@@ -661,7 +661,7 @@ def write_run_files(folder: Path, result: dict[str, Any], manifest_text: str,
                     side: dict[str, bytes] | None = None) -> None:
     """Write what ``ytgen run`` keeps of a run into ``folder`` (a staged one, so that all files
     appear or none): ``card.log``, ``arrays.csv`` (recorded arrays, if any), ``feed.csv`` (a
-    streamed contour's records: acknowledgement time and margin), ``manifest.json`` (the
+    streamed contour's ring at each poll: records played and written, margin), ``manifest.json`` (the
     program's, as compiled), its side files (the cueing reference) and ``run.json``.
 
     Parameters
