@@ -52,7 +52,8 @@ NEXT_STEP = {
 #: Heartbeat period: well inside the shortest watchdog the compiler allows (0.5 s).
 HEARTBEAT_S = 0.2
 #: A streamed run whose ring fell below this share of its slack is said to have come close to
-#: running dry (a 1 s stall of the host leaves about 0.7 of the bundled motions' 4 s ring).
+#: running dry (measured: after 1 s stalls of the host, 1.75 s of the bundled motions' 4 s ring
+#: were left at the lowest, the polls a second apart included).
 FEED_LOW = 0.25
 
 
@@ -361,8 +362,8 @@ TIME_MAX = 2**31 - 1
 def check_clock(card_clock: CardClock, manifest: dict[str, Any]) -> None:
     """Refuse a run that could see the card's ``TIME`` roll over (the clock's first reading).
 
-    The log's time (``TIME-YT0``) assumes that TIME does not roll over during the run; a card powered for about 24 days would. The margin is
-    twice the run's expected length plus an hour.
+    The log's time (``TIME-YT0``) assumes that TIME does not roll over during the run; a card
+    powered for about 24 days would. The margin is twice the run's expected length plus an hour.
     """
     ticks_per_s = card_clock.ticks_per_s
     now = card_clock.read()
