@@ -74,11 +74,10 @@ FloatArray = NDArray[np.float64]
 #: stay within 1 % of unsegmented (docs/compile.md).
 DEFAULT_AIM_COUNTS = 8.0
 #: The most a contour may deviate by default [m of leg length], where its segments cannot be as
-#: short as the aim needs. Streamed at 19 200 baud a record must travel while the one before it
-#: plays, behind a log line the card may be printing, so segments are 62 to 125 ms long; the
-#: bundled 120 s long drive then deviates up to 171 um (138 counts) with the default log, 45 um
-#: with --log err@150ms, 12 um with --log none (measured). A quarter of a millimetre is below the
-#: servo's own following error on those motions (0.4 to 0.5 mm).
+#: short as the aim needs. Streamed at 19 200 baud a record's lines (about 120 characters) take
+#: half the line at 125 ms segments, so a streamed contour's segments are 125 to 250 ms long; the
+#: bundled 120 s long drive then deviates up to 171 um (138 counts, measured). A quarter of a
+#: millimetre is below the servo's own following error on those motions (0.4 to 0.5 mm).
 DEFAULT_LIMIT_M = 0.25e-3
 
 
