@@ -171,7 +171,8 @@ def upload_cmd(program: Path, port: str, baud: int | None, reply_timeout: float,
         axes, park = "".join(doc["platform"]["card_axes"]), doc["park"]
     client, profile = _client(port, baud, reply_timeout)
     total = len(program_lines(text))
-    with client, click.progressbar(length=total, label=f"download {program.name}", file=sys.stderr) as bar:
+    with client, click.progressbar(length=total, label=f"download {program.name}", file=sys.stderr,
+                                          hidden=not sys.stderr.isatty()) as bar:
         last = [0]
 
         def step(done: int, _total: int) -> None:
@@ -225,7 +226,7 @@ def run_cmd(manifest: Path, port: str, baud: int | None, output: Path, yes: bool
                                     default=False)
 
     with client:
-        with click.progressbar(length=1000, label="run", file=sys.stderr) as bar:
+        with click.progressbar(length=1000, label="run", file=sys.stderr, hidden=not sys.stderr.isatty()) as bar:
             state = [0]
 
             def progress(elapsed: float, expected: float) -> None:
