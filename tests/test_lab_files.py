@@ -161,6 +161,7 @@ def test_compile_says_what_matters_first_and_the_card_facts_once(tmp_path: Path)
     assert "standing still" not in done.stderr
 
 
+@pytest.mark.slow
 def test_simulate_and_analyze_name_the_same_quantities_alike(tmp_path: Path) -> None:
     """The sensor-states of the vehicle and of the planned platform motion carry the same column
     names in simulate's <algorithm>_sensors.csv and in analyze's sensor_states.csv."""
