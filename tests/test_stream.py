@@ -211,13 +211,13 @@ def test_a_host_stalled_for_a_second_costs_the_run_nothing(streamed: Any) -> Non
 
 
 def test_a_feed_that_comes_close_to_running_dry_says_so(streamed: Any) -> None:
-    """Records stop for 2.8 s (the heartbeat goes on, 27 lines of it): the ring carries the run through, and the run
+    """Records stop for 3.0 s (the heartbeat goes on, 29 lines of it): the ring carries the run through, and the run
     record says how close it came."""
     model, client = _homed("close")
 
     def stall(k: int) -> None:
         if k == 40:
-            for _ in range(27):
+            for _ in range(29):
                 client.send("YHB=20")
                 model.tick(0.1)
 

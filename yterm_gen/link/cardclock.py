@@ -66,7 +66,13 @@ class CardClock:
             if best is None or t1 - t0 < best[0]:
                 best = (t1 - t0, value, 0.5 * (t0 + t1))
         assert best is not None
-        _, ticks, h = best
+        return self.note(best[1], best[2])
+
+    def note(self, ticks: float, host_s: float) -> float:
+        """A reading of ``TIME`` made elsewhere (a streamed contour's polls read it with the
+        ring's counters): ``ticks`` at host time ``host_s`` (the middle of its round trip). Raises
+        :class:`CardReset` when the clock went back; returns ``ticks``."""
+        h = host_s
         if self.readings and ticks < self.readings[-1][1]:
             raise CardReset(f"the card's clock went back from {self.readings[-1][1]:.0f} to {ticks:.0f} ticks during "
                             "the run: the card was reset or powered up again behind the link")

@@ -8,7 +8,7 @@ a few times a ring to learn which slots are free. Thread 0 plays the ring; the h
 contour commands itself.
 
 **Exactly once.** A line the card refuses (``?``) is written again whole, every value of the
-record (assignments are idempotent); a record refused three times stops the run. The card's
+record (assignments are idempotent); a record refused four times stops the run. The card's
 ``YRW`` is compared with what the host wrote at every poll and set again when they differ (a
 digit changed on the line). Which record plays is decided by the card's counter alone, and each
 record's check makes the card refuse, through the controlled stop, a record that is not the one
@@ -158,11 +158,11 @@ class Feeder:
     every_s : float
         Card seconds between polls of the card's counters while the ring is full (sooner when
         the last margin was short: half of it at most).
-    ticks_per_s : float
-        The card's ``TIME`` ticks per second; each poll reads ``TIME`` too, and the card's rate
-        against the host's clock (an emulator's ``--speed``) paces the polls.
-    rate : float
-        Card seconds per host second until the polls have measured it.
+    card_clock : CardClock, optional
+        The run's reading of the card's clock. Each poll reads ``TIME`` too and adds it there
+        (a clock that went back raises :class:`~yterm_gen.link.cardclock.CardReset`); the card's
+        rate against the host's clock (an emulator's ``--speed``) paces the polls. A fresh one on
+        ``clock`` by default.
     progress : callable, optional
         Called with the contour time written so far [s].
     stall : callable, optional
@@ -170,9 +170,11 @@ class Feeder:
     """
 
     def __init__(self, client: Any, heartbeat: str, clock: Callable[[], float], faulted: Callable[[], str | None],
-                 ring: int, every_s: float, ticks_per_s: float = 1024.0, rate: float = 1.0,
+                 ring: int, every_s: float, card_clock: Any = None,
                  progress: Callable[[float], None] | None = None, stall: Callable[[int], None] | None = None,
                  heartbeat_s: float = 0.2) -> None:
+        from yterm_gen.link.cardclock import CardClock
+
         self.client = client
         self.heartbeat = heartbeat
         self.heartbeat_s = heartbeat_s
@@ -180,21 +182,23 @@ class Feeder:
         self.faulted = faulted
         self.ring = ring
         self.every_s = every_s
-        self.ticks_per_s = ticks_per_s
-        self.rate = rate
-        self._first: tuple[float, float] | None = None  # (host s, card ticks) of the first poll
+        self.card_clock = card_clock if card_clock is not None else CardClock(client, 1024.0, clock)
         self._next_poll = -1e9
         self.progress = progress
         self.stall = stall
         self.result = FeedResult(ring=ring)
         self._beat = -1e9
 
-    def _line(self, line: str) -> str:
-        """The line with the heartbeat added when one is due."""
+    def _beat_due(self) -> bool:
+        """Whether a heartbeat is due (it counts as sent from now)."""
         if self.clock() - self._beat >= self.heartbeat_s:
             self._beat = self.clock()
-            return line + ";" + self.heartbeat
-        return line
+            return True
+        return False
+
+    def _line(self, line: str) -> str:
+        """The line with the heartbeat added when one is due."""
+        return line + ";" + self.heartbeat if self._beat_due() else line
 
     def _write(self, k: int, rec: Record, lines: tuple[str, ...] | None = None) -> None:
         """Write one record (its lines, or ``lines``), whole again after a refusal."""
@@ -231,16 +235,14 @@ class Feeder:
     def _poll(self, ends: list[float]) -> int:
         """Read the card's counters and clock; record the margin, schedule the next poll; return
         the records played."""
+        asked = self.clock()
         reply = self.client.send(self._line('MG YRP{F6.0}," ",YRW{F6.0}," ",TIME{F10.0}'))
         now = self.clock()
         try:
             played, written, ticks = (int(float(v)) for v in " ".join(reply).split())
         except ValueError:
             raise FeedError(f"the card's ring counters read {reply!r}, not three numbers") from None
-        if self._first is None:
-            self._first = (now, ticks)
-        elif now - self._first[0] >= 0.5 and ticks > self._first[1]:
-            self.rate = (ticks - self._first[1]) / self.ticks_per_s / (now - self._first[0])
+        self.card_clock.note(ticks, 0.5 * (asked + now))
         n = self.result.records
         if written != n:
             # A digit changed on the line in YRW=...: say again what was written.
@@ -251,7 +253,7 @@ class Feeder:
         margin = (ends[n - 2] if n >= 2 else 0.0) - ends[played - 1] if played >= 1 else None
         self.result.polls.append((now, played, written, margin))
         wait = self.every_s if margin is None else max(min(self.every_s, 0.5 * margin), 0.02)
-        self._next_poll = now + wait / self.rate
+        self._next_poll = now + self.card_clock.host_seconds(wait)
         return played
 
     def run(self, records: Iterable[Record]) -> FeedResult:
@@ -269,9 +271,8 @@ class Feeder:
             if free <= 0:  # the ring is full: wait for the card to play a slot
                 if self.clock() >= self._next_poll:
                     played = self._poll(ends)
-                elif self.clock() - self._beat >= self.heartbeat_s:
+                elif self._beat_due():
                     self.client.send(self.heartbeat)
-                    self._beat = self.clock()
                 else:
                     self.client.poll(0.0)  # the card's output goes to the capture meanwhile
                 continue

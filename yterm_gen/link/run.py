@@ -644,15 +644,15 @@ def _feed(client: CardClient, records: Any, manifest: dict[str, Any], record: di
     data = manifest["contour"]["data"]
     beat_s = min(HEARTBEAT_S, card_clock.host_seconds(0.6 * float(manifest["park"]["watchdog_s"])))
     feeder = Feeder(client, heartbeat, clock, faulted, int(data["ring"]["records"]),
-                    float(data["feed"]["slack_s"]) / POLLS_PER_RING, ticks_per_s=card_clock.ticks_per_s,
-                    rate=card_clock.ratio, progress=progress, stall=stall, heartbeat_s=beat_s)
+                    float(data["feed"]["slack_s"]) / POLLS_PER_RING, card_clock, progress=progress, stall=stall,
+                    heartbeat_s=beat_s)
     feeders.append(feeder)
     try:
         result = feeder.run(records)
     except FeedError as exc:
         raise FeedLate(str(exc), feeder.result) from None
     finally:
-        record["card_seconds_per_host_second"] = round(feeder.rate, 4)  # as the polls measured it
+        record["card_seconds_per_host_second"] = round(card_clock.ratio, 4)  # the polls read the clock too
     if faulted() == "YTGEN FEED LATE":
         result.late = 1
     return result
