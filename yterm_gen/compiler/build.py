@@ -285,15 +285,19 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     program_bytes = text.encode("ascii")
     data_csv = contour_csv(seg, sync, platform) if strategy in ("arrays", "stream") else None
     if strategy == "arrays":
-        data_arrays, data_elements = 2 + len(platform.card_axes), (2 + len(platform.card_axes)) * seg.count
+        data_arrays = len(data_array_names(platform))
+        data_elements = data_arrays * seg.count
     elif strategy == "stream":
-        data_arrays = 3 + len(platform.card_axes)
+        from yterm_gen.compiler.stream import ring_names
+
+        data_arrays = len(ring_names(platform.card_axes))
         data_elements = data_arrays * built.feed.ring
     else:
         data_arrays = data_elements = 0
     budget = program_budget(text, lines, profile, seg, log, sync, feeder_time, threads_active, sp, mode, opts,
                      data_arrays=data_arrays, data_elements=data_elements, feed=built.feed, tolerance=tolerance)
-    budget_report = budget_text(budget, name)
+    assumed = profile.assumed()
+    budget_report = budget_text(budget, name, assumed)
     manifest = program_manifest(path, name, traj, platform, profile, gains, seg, sync, log, program_bytes, version, budget,
                          opts, lead, neutral, tl, tl_note, sp, mode, findings_count=0)
     manifest["contour"]["data"] = {"strategy": strategy}
@@ -341,15 +345,11 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
         from yterm_gen.report import simulate_report
 
         report_html = simulate_report(traj.cueing_doc, traj.cueing_results)
-    assumed = profile.assumed()
     # Said once, in one line, after the warnings about this motion; the list is in the budget.
     card_warnings = [(f"{len(assumed)} facts of the card profile {profile.path.name} that the program's safety or "
                       f"its logged data depend on are not measured on this card (listed in {name}.budget.txt); "
                       "ytgen commission settles them (ytgen docs commissioning), then compile with --card")
                      ] if assumed else []
-    if assumed:
-        files[f"{name}.budget.txt"] += ("\nnot measured on this card (ytgen commission settles them): "
-                                        + ", ".join(assumed) + "\n").encode("ascii")
     cueing_warnings = []
     if traj.cueing_doc is not None:
         j = float(traj.cueing_doc["algorithms"][opts.algorithm]["objective"])
@@ -441,7 +441,7 @@ def _plan_and_build(path: Path, q: FloatArray, strategy: str, templates: dict[st
     # loop's statements (compiler.stream.player_lines).
     names = ring_names(platform.card_axes)
     if strategy == "stream":
-        feeder_cmds = player_commands(player_lines(names, list(platform.card_axes), 64, 1000, 8, "",
+        feeder_cmds = player_commands(player_lines(list(platform.card_axes), 64, 1000, 8, "",
                                                    int(profile["program.line_chars"])))
     else:
         feeder_cmds = {"arrays": 6}.get(strategy, 4)

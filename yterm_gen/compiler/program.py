@@ -50,8 +50,11 @@ if TYPE_CHECKING:
 
 
 def data_array_names(platform: Platform) -> list[str]:
-    """Arrays of the arrays data strategy: DT exponents, sync states, then one per leg."""
-    return ["QT", "QS"] + [f"Q{a}" for a in platform.card_axes]
+    """Arrays of the arrays data strategy (and columns of the contour file): DT exponents, sync
+    states, then one per leg; the streamed ring's arrays less its check."""
+    from yterm_gen.compiler.stream import ring_names
+
+    return ring_names(platform.card_axes)[:-1]
 
 
 def sync_states(seg: Segmentation, sync: SyncPlan) -> NDArray[np.int64]:
@@ -132,8 +135,9 @@ def build_program(templates: dict[str, str], name: str, platform: Platform, prof
             raise FitError("main.dmc must place {{data_check}} before the watchdog starts for a streamed contour")
         if not profile["contour.variable_arguments"]:
             raise FitError("the streamed contour's player gives CD variables, which this card profile says the card "
-                           f"refuses ({profile.describe('contour.variable_arguments')}); --data inline, or a higher "
-                           "--baud does not help: a motion this long needs another card")
+                           f"refuses ({profile.describe('contour.variable_arguments')}); --data inline (a motion "
+                           "that fits the card's memory) or --data arrays (a card that takes CD of array elements) "
+                           "keep the contour on the card")
         if profile["behaviour.da_undefined"] != "accepted":
             raise FitError("the streamed contour's ring frees its arrays first, which this card profile says the card "
                            f"refuses for arrays that do not exist ({profile.describe('behaviour.da_undefined')})")
@@ -144,7 +148,7 @@ def build_program(templates: dict[str, str], name: str, platform: Platform, prof
         values["data_check"] = [*setup, Line('MG {^13}{^10}"YTGEN FEED"', f"the host fills the ring from here; "
                                              f"{seg.count} records in all")]
         cd_args = per_axis(platform, profile, [f"YG{a}" for a in platform.card_axes])
-        player = player_lines(names, list(platform.card_axes), ring, seg.count, sync.bit_sync, cd_args,
+        player = player_lines(list(platform.card_axes), ring, seg.count, sync.bit_sync, cd_args,
                               profile["program.line_chars"])
         player[0] = Line(player[0].code, f"{seg.count} segments from the ring, one per turn")
         values["contour"] = player
@@ -369,7 +373,9 @@ def program_budget(text: str, lines: list[Line], profile: CardProfile, seg: Segm
     }
 
 
-def budget_text(budget: dict[str, Any], name: str) -> str:
+def budget_text(budget: dict[str, Any], name: str, unmeasured: list[str] | None = None) -> str:
+    """``<name>.budget.txt``; ``unmeasured``: the card facts the program depends on that are not
+    measured on this card, listed last (compile's warning names them by count only)."""
     out = [f"ytgen budget for {name}.dmc (limits from the card profile; status of each limit in the last column)",
            "", f"{'resource':<32} {'used':>10} {'limit':>10} {'use':>7}  limit status"]
     for r in budget["rows"]:
@@ -393,6 +399,8 @@ def budget_text(budget: dict[str, Any], name: str) -> str:
                    f"the busiest half ring needs {f['worst_window_use']:.0%} of the line (from record "
                    f"{f['worst_record']}); shortest DT {f['shortest_dt']}")
     out += [f"  not chosen: {r}" for r in budget["log"]["rejected"]]
+    if unmeasured:
+        out += ["", "not measured on this card (ytgen commission settles them): " + ", ".join(unmeasured)]
     return "\n".join(out) + "\n"
 
 

@@ -200,14 +200,14 @@ def player_setup(names: list[str], ring: int) -> list[str]:
     return ["DA " + ",".join(f"{n}[]" for n in names)] + [f"DM {n}[{ring}]" for n in names] + ["YRW=0;YRP=0"]
 
 
-def player_lines(names: list[str], card_axes: list[str], ring: int, count: int, bit_sync: int, cd_args: str,
+def player_lines(card_axes: list[str], ring: int, count: int, bit_sync: int, cd_args: str,
                  line_chars: int) -> list[Line]:
     """Thread 0's loop that plays the ring (see the module docstring); ``#YFLATE`` and ``#YFBAD``
     are the handlers' (:func:`player_handlers`). ``cd_args``: the variables ``YG<axis>`` at
     their card axes' places."""
     from yterm_gen.compiler.assemble import pack
 
-    legs = names[2:-1]
+    legs = ring_names(card_axes)[2:-1]
     dvars = [f"YG{a}" for a in card_axes]
     n = len(legs)
     c = CHECK_DIVISOR
