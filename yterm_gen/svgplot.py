@@ -53,10 +53,10 @@ def envelope(x: FloatArray, y: FloatArray, width_px: int = WIDTH_PX) -> tuple[Fl
     first, second = np.minimum(lo, hi), np.maximum(lo, hi)
     base = np.arange(bins) * k
     idx = np.column_stack([base + first, base + second]).ravel()
-    has = np.repeat(finite.all(axis=1), 2)
-    has[-2:] = finite[-1, : k - pad].all() if pad else has[-2:]
-    idx = np.minimum(idx, n - 1)
-    ys = np.where(has, y[idx], np.nan)
+    whole = finite.all(axis=1)
+    if pad:  # the last bin's padding is not missing data
+        whole[-1] = finite[-1, : k - pad].all()
+    ys = np.where(np.repeat(whole, 2), y[idx], np.nan)
     return x[idx], ys
 
 
