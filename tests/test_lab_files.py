@@ -175,3 +175,16 @@ def test_simulate_and_analyze_name_the_same_quantities_alike(tmp_path: Path) -> 
     sim = set(pd.read_csv(tmp_path / "sim" / "ssc_sensors.csv").columns)
     ana = set(pd.read_csv(tmp_path / "rep" / "sensor_states.csv").columns)
     assert sim <= ana and "oto_y reference (spikes/s)" in sim and "scc_z planned (spikes/s)" in sim, (sim, ana)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["docs", "nope"], "no documentation page 'nope'; the pages are: analyze"),
+    (["analyze", ".", "--window", "9:5"], "--window: expected 0 <= A < B, got '9:5'"),
+    (["analyze", ".", "--window", "nine"], "--window: expected A:B in seconds, such as 600:660, got 'nine'"),
+])
+def test_the_new_options_refuse_bad_input_in_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    done = subprocess.run([sys.executable, "-m", "yterm_gen", *args], capture_output=True, text=True, timeout=60,
+                          check=False, cwd=tmp_path)
+    assert done.returncode != 0 and "Traceback" not in done.stderr, done.stderr
+    assert message in done.stderr, done.stderr
+    assert not any(tmp_path.iterdir())  # nothing written
