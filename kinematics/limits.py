@@ -335,12 +335,24 @@ class LimitSummary:
         Sample index of each leg's largest force.
     stroke_margin_min_m : (6,) ndarray
         Smallest stroke margin per leg [m].
+    peak_speed_m_s, peak_accel_m_s2 : (6,) ndarray
+        Largest absolute leg speed and acceleration per leg.
+    joint_max_rad : (6,) ndarray
+        Largest base or top joint deflection per leg.
+    rms_force_n, peak_torque_n_m : (6,) ndarray or None
+        RMS leg force over the trajectory and largest absolute motor torque per leg (with a
+        payload).
     """
 
     violations: list[Violation]
     peak_force_n: FloatArray | None
     peak_force_sample: NDArray[np.int64] | None
     stroke_margin_min_m: FloatArray
+    peak_speed_m_s: FloatArray = field(default_factory=lambda: np.zeros(6))
+    peak_accel_m_s2: FloatArray = field(default_factory=lambda: np.zeros(6))
+    joint_max_rad: FloatArray = field(default_factory=lambda: np.zeros(6))
+    rms_force_n: FloatArray | None = None
+    peak_torque_n_m: FloatArray | None = None
 
     @property
     def ok(self) -> bool:
@@ -405,6 +417,8 @@ def check_trajectory_blocks(
     peak = np.zeros(6) if body is not None else None
     peak_k = np.zeros(6, dtype=np.int64) if body is not None else None
     margin_min = np.full(6, np.inf)
+    speed_max, accel_max, joint_max = np.zeros(6), np.zeros(6), np.zeros(6)
+    torque_max = np.zeros(6)
     sq_f = np.zeros(6)
     sq_tq = np.zeros(6)
     for a in range(0, n, block):
@@ -424,6 +438,9 @@ def check_trajectory_blocks(
             if v[0] in first:
                 counts[v[0]] += v[1]
         margin_min = np.minimum(margin_min, rep.stroke_margin_m[core].min(axis=0))
+        speed_max = np.maximum(speed_max, np.abs(rep.leg_speed_m_s[core]).max(axis=0))
+        accel_max = np.maximum(accel_max, np.abs(rep.leg_accel_m_s2[core]).max(axis=0))
+        joint_max = np.maximum(joint_max, np.maximum(rep.base_angle_rad[core], rep.top_angle_rad[core]).max(axis=0))
         if body is not None and rep.forces_n is not None and peak is not None and peak_k is not None:
             f = np.abs(rep.forces_n[core])
             k = np.argmax(f, axis=0)
@@ -434,11 +451,13 @@ def check_trajectory_blocks(
             end = min(n, b + 1)
             seg = slice(a - lo, end - lo)
             assert rep.torques_n_m is not None
+            torque_max = np.maximum(torque_max, np.abs(rep.torques_n_m[core]).max(axis=0))
             sq_f += np.trapezoid(rep.forces_n[seg] ** 2, t[a:end], axis=0)
             sq_tq += np.trapezoid(rep.torques_n_m[seg] ** 2, t[a:end], axis=0)
     found = [Violation(v.check, v.sample, v.time_s, v.where, v.value, v.limit, v.unit, counts.get((v.check, v.where), 1)
                        or 1) for v in first.values()]
     duration = t[-1] - t[0] if n else 0.0
+    rms_f = None
     if body is not None and duration > 0:
         legs = [f"leg {i + 1}" for i in range(6)]
         rms_f, rms_tq = np.sqrt(sq_f / duration), np.sqrt(sq_tq / duration)
@@ -447,7 +466,10 @@ def check_trajectory_blocks(
             for i in np.flatnonzero(rms > lim):
                 found.append(Violation(name, n - 1, float(t[-1]), legs[i], float(rms[i]), float(lim), unit, 1))
     found.sort(key=lambda x: (x.sample, x.check, x.where))
-    return LimitSummary(found, peak, peak_k, margin_min)
+    if body is not None and rms_f is None and peak is not None:
+        rms_f = peak.copy()  # one sample: its force is its RMS
+    return LimitSummary(found, peak, peak_k, margin_min, speed_max, accel_max, joint_max, rms_f,
+                        torque_max if body is not None else None)
 
 
 def _core_counts(rep: LimitReport, core: slice, actuator: Actuator, joints: JointLimits,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from kinematics import (
     leg_lengths,
     scaled_condition,
 )
+from kinematics.limits import LimitSummary
 from kinematics.workspace import DOF_NAMES, load_sweep, single_dof_ranges
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
@@ -145,9 +147,83 @@ def read_lengths(path: Path, platform: Platform) -> tuple[FloatArray, FloatArray
     return t, lengths, table
 
 
-def check_poses(platform: Platform, traj: PoseTrajectory, *, passenger: str = "max",
-                dynamics: bool = True) -> LimitReport:
-    """Check a pose trajectory against every platform limit; raise on the first violation.
+def servo_times(start_s: float, end_s: float, sample_period_s: float) -> FloatArray:
+    """The servo samples from ``start_s`` to ``end_s`` (inclusive where it falls on one) [s]."""
+    t = start_s + np.arange(0.0, end_s - start_s + 0.5 * sample_period_s, sample_period_s)
+    return t[t <= end_s + 1e-12]
+
+
+def check_played(time_s: FloatArray, poses: FloatArray, platform: Platform, sample_period_s: float, *,
+                 passenger: str = "max", dynamics: bool = True,
+                 on_block: Callable[[int, int, FloatArray], None] | None = None) -> tuple[FloatArray, LimitSummary]:
+    """Check the trajectory the card plays, at every servo sample: the one figure of every limit.
+
+    Whatever file a trajectory came in (vehicle motion through its cueing, poses, or leg lengths
+    through direct kinematics at their own samples), it is played as Akima's interpolant of its
+    poses at the input's samples (:mod:`yterm_gen.compiler.interp`), resampled to the servo
+    rate; speeds, accelerations, forces and torques are the differences of that at the servo
+    rate. ``ytgen kinematics ik`` and ``ytgen compile``
+    both report this, so the same motion gets the same figures and verdicts in every form
+    (docs/conventions.md, "The played trajectory").
+
+    Parameters
+    ----------
+    time_s : (n,) ndarray
+        The input's sample times [s].
+    poses : (n, 6) ndarray
+        Its poses [m, rad].
+    platform : Platform
+        Geometry, actuator, joints and moving body.
+    sample_period_s : float
+        The card's servo sample period [s].
+    passenger : str
+        Passenger case for forces and torques.
+    dynamics : bool
+        Whether to compute and check forces and torques.
+    on_block : callable, optional
+        ``on_block(lo, hi, poses)`` with each block of resampled poses (servo samples ``lo`` to
+        ``hi - 1``), for a caller that keeps more than the summary.
+
+    Returns
+    -------
+    t : (m,) ndarray
+        The servo sample times [s].
+    summary : LimitSummary
+        Violations and per-leg maxima at the servo rate.
+    """
+    from kinematics.limits import check_trajectory_blocks
+    from yterm_gen.compiler.interp import akima
+
+    x = np.asarray(time_s, dtype=np.float64)
+    p = np.asarray(poses, dtype=np.float64)
+    t = servo_times(float(x[0]), float(x[-1]), sample_period_s)
+
+    def poses_at(lo: int, hi: int) -> FloatArray:
+        tb = t[lo:hi]
+        # Akima is local: the six input samples around an interval give its values.
+        i0 = max(0, int(np.searchsorted(x, tb[0])) - 4)
+        i1 = min(x.size, int(np.searchsorted(x, tb[-1])) + 4)
+        block = akima(x[i0:i1], p[i0:i1], tb)
+        if on_block is not None:
+            on_block(lo, hi, block)
+        return block
+
+    body = platform.moving_body(passenger) if dynamics else None
+    return t, check_trajectory_blocks(t, poses_at, platform.geometry, platform.actuator, platform.joints, body)
+
+
+POSITION_CHECKS = ("stroke (too short)", "stroke (too long)", "base joint angle", "top joint angle", "leg clearance",
+                   "shared-joint angle")
+
+
+def check_poses(platform: Platform, traj: PoseTrajectory, sample_period_s: float, *, passenger: str = "max",
+                dynamics: bool = True) -> tuple[LimitReport, LimitSummary]:
+    """Check a pose trajectory against every platform limit, as ``ytgen compile`` would; raise on
+    the first violation.
+
+    The positions (stroke, joint angles, clearance) are checked at the file's own samples, naming
+    the line; then everything, rates, forces and torques included, on the trajectory the card
+    plays (:func:`check_played`), naming the time.
 
     Parameters
     ----------
@@ -155,6 +231,8 @@ def check_poses(platform: Platform, traj: PoseTrajectory, *, passenger: str = "m
         Limits.
     traj : PoseTrajectory
         Trajectory to check.
+    sample_period_s : float
+        The card's servo sample period [s].
     passenger : str
         Passenger case for forces and torques (``"min"``, ``"nominal"``, ``"max"``).
     dynamics : bool
@@ -163,16 +241,27 @@ def check_poses(platform: Platform, traj: PoseTrajectory, *, passenger: str = "m
     Returns
     -------
     report : LimitReport
-        Margins per sample (only returned when every check passes).
+        Lengths and margins at the file's samples (only returned when every check passes).
+    summary : LimitSummary
+        The per-leg maxima at the servo rate.
     """
-    body = platform.moving_body(passenger) if dynamics else None
-    report = check_trajectory(traj.time_s, traj.poses, platform.geometry, platform.actuator, platform.joints, body)
-    if not report.ok:
-        first = report.violations[0]
-        more = len(report.violations) - 1
-        tail = f"; {more} more check/actuator combination{'s' if more != 1 else ''} fail" if more else ""
-        raise LimitError(f"{traj.table.path}: line {traj.table.line_of(first.sample)}: {first.message()}{tail}")
-    return report
+    report = check_trajectory(traj.time_s, traj.poses, platform.geometry, platform.actuator, platform.joints)
+    where = [v for v in report.violations if v.check in POSITION_CHECKS]
+    if where:
+        first = where[0]
+        raise LimitError(f"{traj.table.path}: line {traj.table.line_of(first.sample)}: {first.message()}{_more(where)}")
+    _, summary = check_played(traj.time_s, traj.poses, platform, sample_period_s, passenger=passenger,
+                              dynamics=dynamics)
+    if not summary.ok:
+        first = summary.violations[0]
+        raise LimitError(f"{traj.table.path}: on the trajectory as the card plays it (interpolated to the servo rate): "
+                         f"{first.message()}{_more(summary.violations)}")
+    return report, summary
+
+
+def _more(violations: list[Any]) -> str:
+    more = len(violations) - 1
+    return f"; {more} more check/actuator combination{'s' if more != 1 else ''} fail" if more else ""
 
 
 def ik_csv(platform: Platform, traj: PoseTrajectory, report: LimitReport) -> CsvFile:
@@ -203,15 +292,13 @@ def ik_csv(platform: Platform, traj: PoseTrajectory, report: LimitReport) -> Csv
     return csv_file(headers, cols, fmts, comments)
 
 
-def worst_case_lines(report: LimitReport, time_s: FloatArray) -> list[str]:
+def worst_case_lines(summary: LimitSummary) -> list[str]:
     """Per-actuator worst case of a checked trajectory, as aligned text lines.
 
     Parameters
     ----------
-    report : LimitReport
-        From :func:`check_poses`.
-    time_s : (n,) ndarray
-        Sample times [s], for the RMS over the trajectory.
+    summary : LimitSummary
+        From :func:`check_poses` (the trajectory as the card plays it).
 
     Returns
     -------
@@ -220,19 +307,19 @@ def worst_case_lines(report: LimitReport, time_s: FloatArray) -> list[str]:
         acceleration [m/s^2], largest joint angle [deg], peak and RMS force [N], peak torque [N m].
     """
     head = f"{'leg':>4} {'margin mm':>10} {'speed m/s':>10} {'acc m/s2':>9} {'joint deg':>10}"
-    if report.forces_n is not None and report.torques_n_m is not None:
+    forces = summary.peak_force_n is not None and summary.rms_force_n is not None \
+        and summary.peak_torque_n_m is not None
+    if forces:
         head += f" {'peak N':>8} {'RMS N':>7} {'torque Nm':>10}"
     lines = [head]
-    joint = np.degrees(np.maximum(report.base_angle_rad, report.top_angle_rad))
+    joint = np.degrees(summary.joint_max_rad)
     for i in range(6):
-        line = (f"{i + 1:>4} {report.stroke_margin_m[:, i].min() * 1000:10.1f} "
-                f"{np.abs(report.leg_speed_m_s[:, i]).max():10.3f} {np.abs(report.leg_accel_m_s2[:, i]).max():9.2f} "
-                f"{joint[:, i].max():10.2f}")
-        if report.forces_n is not None and report.torques_n_m is not None:
-            f = report.forces_n[:, i]
-            duration = float(time_s[-1] - time_s[0])
-            rms = float(np.sqrt(np.trapezoid(f**2, time_s) / duration)) if duration > 0 else float(abs(f[0]))
-            line += f" {np.abs(f).max():8.0f} {rms:7.0f} {np.abs(report.torques_n_m[:, i]).max():10.3f}"
+        line = (f"{i + 1:>4} {summary.stroke_margin_min_m[i] * 1000:10.1f} {summary.peak_speed_m_s[i]:10.3f} "
+                f"{summary.peak_accel_m_s2[i]:9.2f} {joint[i]:10.2f}")
+        if forces:
+            assert summary.peak_force_n is not None and summary.rms_force_n is not None
+            assert summary.peak_torque_n_m is not None
+            line += f" {summary.peak_force_n[i]:8.0f} {summary.rms_force_n[i]:7.0f} {summary.peak_torque_n_m[i]:10.3f}"
         lines.append(line)
     return lines
 

@@ -107,25 +107,34 @@ def kinematics() -> None:
 @click.option("--passenger", type=click.Choice(["min", "nominal", "max"]), default="max", show_default=True,
               help="Passenger case for the force and torque checks.")
 @click.option("--no-dynamics", is_flag=True, help="Skip the force and torque checks.")
-def kinematics_ik(poses: Path, output: Path, platform_path: Path | None, passenger: str, no_dynamics: bool) -> None:
+@click.option("--card", "card_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Card profile, for its servo sample period (default data/cards/smc2000.toml).")
+def kinematics_ik(poses: Path, output: Path, platform_path: Path | None, passenger: str, no_dynamics: bool,
+                  card_path: Path | None) -> None:
     """Poses to leg lengths, encoder counts and stroke margins.
 
     POSES is a CSV with time (s), x (m), y (m), z (m), roll (rad), pitch (rad), yaw (rad)
-    (mm and deg accepted), or a bundled one's name (example_poses). Every sample is checked against stroke (with margin), leg speed and
-    acceleration, joint angles, leg clearance, force and torque; the first violation is
-    refused (exit code 3) naming time, actuator and value, and nothing is written.
+    (mm and deg accepted), or a bundled one's name (example_poses). The checks are those of
+    ytgen compile: stroke (with margin), joint angles and leg clearance at every sample of the
+    file, then those and leg speed, acceleration, force and torque at every servo sample of the
+    trajectory as the card plays it (ytgen docs conventions). The first violation is refused
+    (exit code 3) naming line or time, actuator and value, and nothing is written.
     """
+    from yterm_gen.card import default_card_path, load_card_profile
     from yterm_gen.trajectories import check_poses, ik_csv, read_poses, worst_case_lines
 
     plat = _load(platform_path)
     traj = read_poses(poses)
-    report = check_poses(plat, traj, passenger=passenger, dynamics=not no_dynamics)
+    profile = load_card_profile(card_path) if card_path is not None else load_card_profile(default_card_path())
+    report, summary = check_poses(plat, traj, profile["servo.sample_period"], passenger=passenger,
+                                  dynamics=not no_dynamics)
     ik_csv(plat, traj, report).write(output)
     worst = report.stroke_margin_m.min()
     click.echo(f"{traj.time_s.size} poses -> {output} (smallest stroke margin {worst * 1000:.1f} mm, "
-               f"peak leg speed {abs(report.leg_speed_m_s).max():.3f} m/s); worst case per actuator"
-               + ("" if no_dynamics else f" with the {passenger} passenger") + ":")
-    for line in worst_case_lines(report, traj.time_s):
+               f"peak leg speed {summary.peak_speed_m_s.max():.3f} m/s); worst case per actuator"
+               + ("" if no_dynamics else f" with the {passenger} passenger")
+               + " as the card plays it (the figures ytgen compile checks):")
+    for line in worst_case_lines(summary):
         click.echo("  " + line)
 
 

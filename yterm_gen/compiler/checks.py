@@ -11,12 +11,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kinematics import forward_kinematics_trajectory, leg_lengths
-from kinematics.limits import LimitSummary, check_trajectory_blocks
+from kinematics import leg_lengths
+from kinematics.limits import LimitSummary
 from yterm_gen.card import CardProfile
-from yterm_gen.compiler.interp import pchip
 from yterm_gen.compiler.segment import Segmentation
-from yterm_gen.errors import InputError, LimitError
+from yterm_gen.errors import LimitError
 from yterm_gen.platform import Platform
 from yterm_gen.servo.model import drive_forces
 
@@ -45,42 +44,23 @@ class LimitCheck:
 def servo_samples(path: Path, traj: Trajectory, platform: Platform,
                    sp: float) -> tuple[FloatArray, FloatArray, LimitSummary]:
     """What the card plays, at every servo sample: its times, the legs' counts, and the check of
-    every limit, computed block by block (only the counts are kept whole).
+    every limit (:func:`~yterm_gen.trajectories.check_played`, computed block by block; only the
+    counts are kept whole).
 
-    For a leg-length input the poses come from direct kinematics warm-started along the
-    trajectory; for a pose input the lengths from inverse kinematics. PCHIP is local, so each
-    block interpolates from the input samples around it alone, with the same result.
+    Every input is played in pose space, leg lengths too (their poses come from direct
+    kinematics at the input's own samples): the same motion gives the same figures whatever
+    file it came in. Inverse kinematics then gives the counts, equal to a leg-length input's at
+    its samples.
     """
+    from yterm_gen.trajectories import check_played, servo_times
+
     g = platform.geometry
-    t_ms = np.arange(0.0, traj.time_s[-1] + 0.5 * sp, sp)
-    t_ms = t_ms[t_ms <= traj.time_s[-1] + 1e-12]
-    q = np.empty((t_ms.size, 6))
-    x = traj.time_s
-    warm: list[FloatArray] = []
+    q = np.empty((servo_times(float(traj.time_s[0]), float(traj.time_s[-1]), sp).size, 6))
 
-    def poses_at(lo: int, hi: int) -> FloatArray:
-        tb = t_ms[lo:hi]
-        i0 = max(0, int(np.searchsorted(x, tb[0])) - 4)
-        i1 = min(x.size, int(np.searchsorted(x, tb[-1])) + 4)
-        if traj.lengths is not None:
-            lengths = pchip(x[i0:i1], traj.lengths[i0:i1], tb)
-            fk = forward_kinematics_trajectory(lengths, g, warm[-1] if warm else None, time_s=tb,
-                                               speed_max_m_s=4.0 * platform.actuator.speed_max_m_s)
-            if fk.failures:
-                k = int(np.flatnonzero(fk.failed)[0])
-                raise InputError(f"{path}: the interpolated leg lengths at t = {tb[k]:.3f} s have no regular pose "
-                                 f"(direct kinematics residual {fk.residual_m[k]:.2e} m)")
-            poses = fk.poses
-            warm[:] = [poses[-1]]  # near the next block's first sample (the blocks overlap)
-        else:
-            poses = pchip(x[i0:i1], traj.poses[i0:i1], tb)
-            lengths = leg_lengths(poses, g)
-        q[lo:hi] = platform.encoder.to_counts(lengths)
-        return poses
+    def counts(lo: int, hi: int, poses: FloatArray) -> None:
+        q[lo:hi] = platform.encoder.to_counts(leg_lengths(poses, g))
 
-    # In time blocks keeping only maxima and violations: memory does not grow with the motion.
-    report = check_trajectory_blocks(t_ms, poses_at, g, platform.actuator, platform.joints,
-                                     platform.moving_body("max"))
+    t_ms, report = check_played(traj.time_s, traj.poses, platform, sp, passenger="max", on_block=counts)
     return t_ms, q, report
 
 

@@ -1,9 +1,19 @@
-"""Shape-preserving piecewise-cubic (PCHIP) interpolation, vectorised over columns.
+"""Akima's piecewise-cubic interpolation, vectorised over columns: how every trajectory is played
+between its samples.
 
-Fritsch-Carlson slopes with the weighted harmonic mean that scipy's ``PchipInterpolator`` uses:
-the interpolant never overshoots the data, so a trajectory resampled to the servo rate stays
-inside any bound its samples respect. (Written here to keep scipy.interpolate's import time out
-of every compile; the tests compare it with scipy.)
+Why Akima and not PCHIP: PCHIP's slopes (weighted harmonic means of the neighbouring chords) are
+only first-order accurate near an extremum, which is where a motion's acceleration peaks. Measured
+on a sine sampled at 100 Hz and resampled to the servo rate, PCHIP's peak acceleration is 1.85
+times the sine's at 0.5 Hz and 2.2 times at 3 Hz; Akima's is within 0.2 % and 2.3 %, and a cubic
+spline's within 0.5 % (benchmarks/interp.py; the figures are in docs/conventions.md). The program
+would command that extra acceleration, and the force checks would warn of forces the motion does
+not need. A cubic spline is global (no block-by-block evaluation) and rings on a corner; Akima is
+local (each interval depends on the six samples around it), reproduces straight lines exactly,
+and hardly overshoots. It may overshoot a little where PCHIP would not: no bound is taken on
+trust from the samples, every limit is checked again at every servo sample of the interpolant.
+
+Written here, with the end conditions of scipy's ``Akima1DInterpolator`` (which the tests compare
+it with), to keep scipy.interpolate's import time out of every compile.
 """
 
 from __future__ import annotations
@@ -14,32 +24,26 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
-def _slopes(h: FloatArray, delta: FloatArray) -> FloatArray:
+def _slopes(delta: FloatArray) -> FloatArray:
+    """Akima's slopes at the n samples from the n - 1 chord slopes ``delta``."""
     n = delta.shape[0] + 1
-    d = np.zeros((n, *delta.shape[1:]))
     if n == 2:
-        d[:] = delta[0]
-        return d
-    w1 = (2 * h[1:] + h[:-1])[:, None]
-    w2 = (h[1:] + 2 * h[:-1])[:, None]
-    dl, dr = delta[:-1], delta[1:]
-    same = (np.sign(dl) * np.sign(dr)) > 0
+        return np.repeat(delta, 2, axis=0)
+    # Two chords extrapolated at either end (Akima 1970).
+    m = np.concatenate([(3 * delta[0] - 2 * delta[1])[None], (2 * delta[0] - delta[1])[None], delta,
+                        (2 * delta[-1] - delta[-2])[None], (3 * delta[-1] - 2 * delta[-2])[None]])
+    dm = np.abs(np.diff(m, axis=0))
+    w1, w2 = dm[2:], dm[:-2]  # |m[i+1] - m[i]| and |m[i-1] - m[i-2]| around sample i
+    left, right = m[1:-2], m[2:-1]
+    den = w1 + w2
     with np.errstate(divide="ignore", invalid="ignore"):
-        harm = (w1 + w2) / (w1 / dl + w2 / dr)
-    d[1:-1] = np.where(same, harm, 0.0)
-
-    def edge(h0: float, h1: float, m0: FloatArray, m1: FloatArray) -> FloatArray:
-        e = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
-        e = np.where(np.sign(e) != np.sign(m0), 0.0, e)
-        return np.where((np.sign(m0) != np.sign(m1)) & (np.abs(e) > 3 * np.abs(m0)), 3 * m0, e)
-
-    d[0] = edge(h[0], h[1], delta[0], delta[1])
-    d[-1] = edge(h[-1], h[-2], delta[-1], delta[-2])
-    return d
+        s = (w1 * left + w2 * right) / den
+    flat = den <= 1e-9 * np.maximum(np.abs(left), np.abs(right)) + 1e-300
+    return np.where(flat, 0.5 * (left + right), s)
 
 
-def pchip(x: FloatArray, y: FloatArray, xi: FloatArray) -> FloatArray:
-    """Evaluate the PCHIP interpolant of ``y(x)`` at ``xi``.
+def akima(x: FloatArray, y: FloatArray, xi: FloatArray) -> FloatArray:
+    """Evaluate Akima's interpolant of ``y(x)`` at ``xi``.
 
     Parameters
     ----------
@@ -59,7 +63,7 @@ def pchip(x: FloatArray, y: FloatArray, xi: FloatArray) -> FloatArray:
     y = np.asarray(y, dtype=np.float64)
     h = np.diff(x)
     delta = np.diff(y, axis=0) / h[:, None]
-    d = _slopes(h, delta)
+    d = _slopes(delta)
     idx = np.clip(np.searchsorted(x, xi, side="right") - 1, 0, x.size - 2)
     t = ((xi - x[idx]) / h[idx])[:, None]
     hh = h[idx][:, None]
