@@ -244,10 +244,15 @@ def test_tune_explains_its_gamma_against_the_thesis_and_warns_about_worse_tracki
     doc = json.loads((tmp_path / "a" / "summary.json").read_text())
     readings = doc["thesis_readings"]
     assert len(readings) == 8 and sum(r["configured"] for r in readings) == 1
-    match = [r for r in readings if r["matches_thesis"]]
-    assert [(r["gain_scale"], r["amplifier_unit"], r["weight"]) for r in match] == [(4.0, "A/V", "thesis")]
+    # The numbers side by side, no pass/fail window: the nearest reading misses by 6.7 %, and says so.
+    assert all(r["thesis_gamma"] == 0.014 and "matches_thesis" not in r for r in readings)
+    near = min((r for r in readings if r["ratio_to_thesis"] is not None), key=lambda r: abs(r["ratio_to_thesis"] - 1))
+    assert (near["gain_scale"], near["amplifier_unit"], near["weight"]) == (4.0, "A/V", "thesis")
+    assert near["ratio_to_thesis"] == pytest.approx(near["gamma_min"] / 0.014)
+    assert "nearest the thesis: gain scale 4, A/V, the thesis weight, gamma 1.49% against 1.40%" in result.stdout
+    assert "matches" not in result.stdout
     assert all(r["gamma_min"] is None and not r["robust_stability"] for r in readings if r["weight"] == "exact")
-    assert "gain scale 1, amplifier A/V  , thesis weight: gamma 5.99%" in result.stdout
+    assert "gain scale 1, amplifier A/V  , thesis weight: gamma 5.99% against the thesis's 1.40%" in result.stdout
     assert "Why gamma differs from the thesis" in (tmp_path / "a" / "report.html").read_text()
     assert doc["warnings"] == []
     # The search optimises gamma; its gains follow worse, and it says so.

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,8 +60,11 @@ SMOOTH_ORDER = 3
 #: Below this shaft speed [counts/s] (about 1.3 mm/s) a sample may be stuck in dry friction and
 #: is left out: the dry friction there is anywhere between its bounds.
 STICK_COUNTS_S = 1000.0
-#: Whole servo samples of delay tried.
+#: Whole servo samples of delay tried first; a best fit on the last of them widens the search by
+#: as many again, up to DELAY_SEARCH_CAP, and a best fit on that cap is refused: a delay on the
+#: edge of the searched range is a bound, not a measurement.
 MAX_DELAY_SAMPLES = 3
+DELAY_SEARCH_CAP = 15
 #: Too little excitation: less travel [m], fewer moving or holding samples, or wider intervals.
 MIN_TRAVEL_M = 0.001
 MIN_MOVING = 200
@@ -281,8 +285,8 @@ def fit_leg(rec: LegRecord, platform: Platform, profile: CardProfile) -> LegFit:
     cpr = platform.encoder.counts_per_rev / (2.0 * math.pi)
     after = bool(profile["behaviour.record_after_update"])
     T = rec.sample_period_s
-    fits = []
-    for delay in range(MAX_DELAY_SAMPLES + 1):
+
+    def fit_at(delay: int) -> tuple[Any, ...]:
         A, v, use = _columns(rec, load, g_snap, dac, after, delay)
         if use.sum() < MIN_MOVING:
             raise IdentifyError(f"{rec.folder}: leg {rec.leg} moved on only {int(use.sum())} recorded samples (at "
@@ -293,9 +297,10 @@ def fit_leg(rec: LegRecord, platform: Platform, profile: CardProfile) -> LegFit:
         # resolution); the delay is the one that explains the command best.
         beta_s, *_ = np.linalg.lstsq(A[use] / scale, v[use], rcond=None)
         r = v[use] - (A[use] / scale) @ beta_s
-        fits.append((float(r @ r), delay, beta_s / scale, scale, A[use], v[use], r))
-    fits.sort(key=lambda f: f[0])
-    rss, delay, beta, scale, A_used, v_used, r = fits[0]
+        return (float(r @ r), delay, beta_s / scale, scale, A[use], v[use], r)
+
+    fits = search_delay(fit_at, f"{rec.folder}: leg {rec.leg}")
+    rss, delay, beta, scale, A_used, v_used, _ = fits[0]
     if not beta[3] > 0:
         raise IdentifyError(f"{rec.folder}: leg {rec.leg}: the command does not follow the platform's weight; too "
                             "little excitation, or the leg's direction in the platform file is wrong")
@@ -323,6 +328,27 @@ def fit_leg(rec: LegRecord, platform: Platform, profile: CardProfile) -> LegFit:
     return LegFit(rec.leg, g_est, g_snap, holding, float(k), float(J), float(c), float(tc), delay * T, ci,
                   float(np.sqrt(rss / v_used.size)) * k, explained, int(v_used.size), travel,
                   delay_rss_ratio=fits[1][0] / rss if rss > 0 else math.inf)
+
+
+def search_delay(fit_at: Callable[[int], tuple[Any, ...]], who: str) -> list[tuple[Any, ...]]:
+    """The fits at every whole delay searched, best (smallest residual, first element) first.
+
+    The search starts at 0 to ``MAX_DELAY_SAMPLES``; while the best fit lies on the last delay
+    tried it goes on by as many again, up to ``DELAY_SEARCH_CAP``, and a best fit on the cap is
+    refused, naming it.
+    """
+    fits = [fit_at(d) for d in range(MAX_DELAY_SAMPLES + 1)]
+    while True:
+        best = min(fits, key=lambda f: f[0])
+        last = fits[-1][1]
+        if best[1] < last:
+            return sorted(fits, key=lambda f: f[0])
+        if last >= DELAY_SEARCH_CAP:
+            raise IdentifyError(f"{who}: the loop delay fits best at {last} servo samples, the end of the searched "
+                                f"0..{DELAY_SEARCH_CAP}: it may be longer, and a delay that long is no servo loop's; "
+                                "check the run (logging period, card clock) before trusting any figure of it")
+        wider = min(DELAY_SEARCH_CAP, last + MAX_DELAY_SAMPLES + 1)
+        fits += [fit_at(d) for d in range(last + 1, wider + 1)]
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -190,7 +191,8 @@ def thesis_readings(gains: CardGains, params: AxisParameters, platform: Platform
     -------
     readings : list of dict
         ``gain_scale``, ``amplifier_unit``, ``weight``, ``gamma_min``, ``robust_stability``,
-        ``matches_thesis`` (within 25 % of 1.4 %), ``configured`` (this run's reading).
+        ``thesis_gamma`` (1.4 %) and ``ratio_to_thesis`` (gamma_min over it, None where robust
+        stability fails): the numbers side by side, no verdict; ``configured`` (this run's reading).
     """
     amp = platform.amplifier_gain
     given = "A/V" if amp.given_unit == "A/V" else "N m/V"
@@ -207,7 +209,8 @@ def thesis_readings(gains: CardGains, params: AxisParameters, platform: Platform
                 g = a.gamma_min_pointwise
                 out.append({"gain_scale": scale, "amplifier_unit": unit, "weight": weight, "gamma_min": g,
                             "robust_stability": bool(a.robust_stability), "rs_peak": a.rs_peak,
-                            "matches_thesis": bool(np.isfinite(g) and abs(g / THESIS_GAMMA - 1.0) <= 0.25),
+                            "thesis_gamma": THESIS_GAMMA,
+                            "ratio_to_thesis": float(g / THESIS_GAMMA) if np.isfinite(g) else None,
                             "configured": (scale, unit, weight) == (params.gain_scale, given, req.weight),
                             "identified": identified})
     return out
@@ -222,20 +225,19 @@ def readings_lines(readings: list[dict[str, Any]]) -> list[str]:
         out = [f"the thesis's gamma {THESIS_GAMMA:.1%} under each reading of the facts it leaves open:"]
     for r in readings:
         g = r["gamma_min"]
-        val = f"{g:.2%}" if np.isfinite(g) else f"none (robust stability fails, |W T0| peaks at {r['rs_peak']:.2f})"
+        val = (f"{g:.2%} against the thesis's {THESIS_GAMMA:.2%} ({r['ratio_to_thesis']:.3f} times)"
+               if np.isfinite(g) else f"none (robust stability fails, |W T0| peaks at {r['rs_peak']:.2f})")
         out.append(f"  gain scale {r['gain_scale']:g}, amplifier {r['amplifier_unit']:<5}, {r['weight']:<6} weight: "
-                   f"gamma {val}{'  <- matches the thesis' if r['matches_thesis'] else ''}"
-                   f"{'  (this run)' if r['configured'] else ''}")
-    match = [r for r in readings if r["matches_thesis"]]
-    if match:
-        out.append("  the thesis's figure holds only with " + "; ".join(
-            f"gain scale {r['gain_scale']:g}, {r['amplifier_unit']}, its {r['weight']} weight" for r in match)
-            + ": the exact weight bounds the light-load side the printed one misses, and a gain scale of 1 "
-            "(the thesis's own K_D conversion) gives a quarter of the loop gain")
-    elif readings and readings[0].get("identified"):
-        out.append("  the identified model does not reproduce it; its gamma is the one these gains achieve")
+                   f"gamma {val}{'  (this run)' if r['configured'] else ''}")
+    finite = [r for r in readings if r["ratio_to_thesis"] is not None]
+    if finite:
+        near = min(finite, key=lambda r: abs(math.log(r["ratio_to_thesis"])))
+        out.append(f"  nearest the thesis: gain scale {near['gain_scale']:g}, {near['amplifier_unit']}, the "
+                   f"{near['weight']} weight, gamma {near['gamma_min']:.2%} against {THESIS_GAMMA:.2%} "
+                   f"({near['ratio_to_thesis']:.3f} times); the exact weight bounds the light-load side the printed "
+                   "one misses, and a gain scale of 1 (the thesis's own K_D conversion) gives a quarter of the loop gain")
     else:
-        out.append("  no reading reproduces it")
+        out.append("  robust stability fails under every reading: there is no gamma to set beside the thesis's")
     return out
 
 
@@ -341,11 +343,13 @@ def _report(summary: dict[str, Any], given: Assessment, chosen: Assessment, chec
     parts.append("<p>The thesis leaves open the card's gain scale and the amplifier gain's unit, and prints an "
                  "uncertainty weight that misses the light-load side. The smallest gamma of the chosen gains under "
                  "each reading (none where robust stability fails):</p>")
-    parts.append(html_table(["gain scale", "amplifier gain", "weight", "gamma_min", "|W T0| peak", "matches the thesis",
+    parts.append(html_table(["gain scale", "amplifier gain", "weight", "gamma_min", "thesis", "ratio", "|W T0| peak",
                              "this run"],
                             [[r["gain_scale"], r["amplifier_unit"], r["weight"],
-                              f"{r['gamma_min']:.2%}" if np.isfinite(r["gamma_min"]) else "none", r["rs_peak"],
-                              "yes" if r["matches_thesis"] else "", "yes" if r["configured"] else ""]
+                              f"{r['gamma_min']:.2%}" if np.isfinite(r["gamma_min"]) else "none",
+                              f"{THESIS_GAMMA:.2%}",
+                              f"{r['ratio_to_thesis']:.3f}" if r["ratio_to_thesis"] is not None else "",
+                              r["rs_peak"], "yes" if r["configured"] else ""]
                              for r in readings], fmt="{:.3g}"))
     parts.append(f"<p>{html.escape(readings_lines(readings)[-1].strip())}</p>")
     for w in summary["warnings"]:
