@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     from yterm_gen.platform import Platform
     from yterm_gen.simulate import AlgorithmResult, SimulationConfig
 
-__all__ = ["Analysis", "Simulation", "analyze", "compile_motion", "load_motion", "motion_path", "run_emulated", "simulate"]
+__all__ = ["Analysis", "Simulation", "analyze", "compile_motion", "load_motion", "motion_path", "run_emulated", "score",
+           "simulate"]
 
 
 def motion_path(source: str | Path) -> Path:
@@ -259,6 +260,54 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     if others:
         doc["cross_model"] = json_ready({o.name: cross_model(results, vehicle, config, o, margins) for o in others})
     return Simulation(doc, results, config.model.output_unit, timings_doc(results))
+
+
+def score(motion: str | Path | VehicleMotion, poses: str | Path | Sequence[str | Path], *,
+          model: str = "afferent-ym", margins: str = "preset", rate_hz: float = 100.0,
+          head_offset_m: Sequence[float] = (0.0, 0.0, 0.0), alpha: float = 2.0, beta: float = 2.0,
+          platform: str | Path | None = None) -> Simulation:
+    """Score platform trajectories made elsewhere against a vehicle motion (``ytgen score``).
+
+    Parameters
+    ----------
+    motion : str, Path or VehicleMotion
+        The vehicle motion the trajectories are meant to convey.
+    poses : path or sequence of paths
+        Pose CSV files (``time (s)``, ``x (m)`` ... ``yaw (rad)``, absolute, time from the motion's
+        start); the first is the comparison baseline. Each is checked against every platform
+        limit first and refused, naming the line, if it leaves one.
+    model, margins, rate_hz, head_offset_m, alpha, beta, platform
+        As for :func:`simulate`.
+
+    Returns
+    -------
+    simulation : Simulation
+        The same summary, tables and ``.write(folder)`` as :func:`simulate`, one entry per file
+        (keyed by its stem).
+    """
+    from cueing.motion import VehicleMotion
+    from yterm_gen.score import entry_name, score_trajectory
+    from yterm_gen.simulate import summary
+    from yterm_gen.trajectories import read_poses
+
+    plat = _platform(platform)
+    config = simulation_config(model=model, margins=margins, rate_hz=rate_hz, head_offset_m=head_offset_m,
+                               alpha=alpha, beta=beta)
+    if isinstance(motion, VehicleMotion):
+        vehicle, source = motion, Path(f"{motion.name}.csv")
+    else:
+        source = motion_path(motion)
+        vehicle = load_motion(source)
+    files = [Path(poses)] if isinstance(poses, (str, Path)) else [Path(p) for p in poses]
+    taken: set[str] = set()
+    results = []
+    for f in files:
+        name = entry_name(f, taken)
+        taken.add(name)
+        results.append(score_trajectory(vehicle, read_poses(f), config, plat, name))
+    doc = summary(results, vehicle, source, config)
+    doc["pose_files"] = {r.name: str(f) for r, f in zip(results, files, strict=True)}
+    return Simulation(doc, results, config.model.output_unit, None)
 
 
 def compile_motion(motion: str | Path | None = None, *, homing: bool = False, **options: Any) -> Compiled:

@@ -198,6 +198,12 @@ class AlgorithmResult:
     solver: dict[str, Any] | None = None
     timings: dict[str, Any] | None = None  # wall-clock figures: never in the byte-identical outputs
     stroke_series: FloatArray | None = None  # (n,) largest leg's stroke use per sample
+    description: str | None = None  # for a trajectory scored as given (ytgen score); else the algorithm's
+
+    @property
+    def title(self) -> str:
+        """What made the trajectory: the algorithm, or the file it was given in."""
+        return self.description or ALGORITHM_NAMES[self.name]
 
     def stroke_over_time(self) -> dict[str, float]:
         """Stroke use measured over time, not only at its peak: the mean of the largest leg's use,
@@ -606,7 +612,7 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         # The whole rotation the head feels (tilt and rotational channels): the platform's rate.
         rotation_rate = float(np.linalg.norm(res.run.head_angular_rate, axis=1).max())
         algos[res.name] = {
-            "description": ALGORITHM_NAMES[res.name],
+            "description": res.title,
             "parameter_file": res.param_file,
             "parameters": res.run.parameters,
             "trans_scale": res.trans_scale,
@@ -662,7 +668,7 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
 def pose_csv(res: AlgorithmResult) -> CsvFile:
     """CSV of an algorithm's platform trajectory (``<algorithm>_pose.csv``)."""
     return csv_file(POSE_HEADERS, [res.run.time_s, *res.poses.T], ["%.4f"] + ["%.9f"] * 6,
-                          [f"ytgen: platform trajectory from {ALGORITHM_NAMES[res.name]}"])
+                          [f"ytgen: platform trajectory from {res.title}"])
 
 
 def sensors_csv(res: AlgorithmResult, unit: str) -> CsvFile:
@@ -675,7 +681,7 @@ def sensors_csv(res: AlgorithmResult, unit: str) -> CsvFile:
     cols = [res.run.time_s, *res.run.s_ref.T, *res.run.s_sim.T]
     return csv_file(headers, cols, ["%.4f"] + ["%.6f"] * 12,
                           [(f"ytgen: sensor-states, vehicle (reference) and the platform's motion the cueing "
-                            f"plans (planned), {ALGORITHM_NAMES[res.name]}")])
+                            f"plans (planned), {res.title}")])
 
 
 def terminal_table(doc: dict[str, Any]) -> list[str]:

@@ -153,6 +153,52 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
                + (", timings.json" if timings else ""))
 
 
+@main.command("score")
+@click.argument("motion_file", metavar="MOTION", type=MOTION)
+@click.argument("pose_files", metavar="POSES...", nargs=-1, required=True,
+                type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Output folder.")
+@_platform_option
+@click.option("--model", default="afferent-ym", show_default=True,
+              help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")
+@click.option("--margins", type=click.Choice(["preset", "derived"]), default="preset", show_default=True,
+              help="Acceptable margins, as for ytgen simulate.")
+@click.option("--rate", type=click.FloatRange(10.0, 2000.0), default=100.0, show_default=True,
+              help="Evaluation rate [Hz].")
+@click.option("--head-offset", default="0,0,0", callback=_vector3, show_default=True,
+              help="Head relative to the motion's reference point, vehicle axes, x,y,z [m].")
+@click.option("--alpha", type=click.FloatRange(1.0, 100.0), default=2.0, show_default=True,
+              help="Weight of false cues in MAG_TOTAL.")
+@click.option("--beta", type=click.FloatRange(1.0, 100.0), default=2.0, show_default=True,
+              help="Weight of false cues in VAR_TOTAL.")
+@click.option("--no-report", is_flag=True, help="Leave out OUT/report.html.")
+def score_cmd(motion_file: Path, pose_files: tuple[Path, ...], output: Path, platform_path: Path | None, model: str,
+              margins: str, rate: float, head_offset: tuple[float, float, float], alpha: float, beta: float,
+              no_report: bool) -> None:
+    """Score platform trajectories made elsewhere against the vehicle motion they convey.
+
+    MOTION is a vehicle motion as for ytgen simulate. Each of POSES is a pose CSV (time (s),
+    x (m) .. yaw (rad), absolute, time from the motion's start): another cueing tool's output, a
+    hand-made file, a run's reconstructed poses (ytgen analyze's poses.csv), or a simulate
+    <algorithm>_pose.csv; the first is the comparison baseline. Each is checked against every
+    platform limit at its own samples and refused (exit code 3), naming the line, if it leaves
+    one. Writes what ytgen simulate writes, one entry per file (named by its stem):
+    OUT/summary.json, OUT/<name>_pose.csv, OUT/<name>_sensors.csv and OUT/report.html.
+    """
+    from yterm_gen import api
+    from yterm_gen.simulate import terminal_table
+
+    sim = api.score(motion_file, pose_files, model=model, margins=margins, rate_hz=rate, head_offset_m=head_offset,
+                    alpha=alpha, beta=beta, platform=platform_path)
+    sim.write(output, report=not no_report)
+    for w in sim.summary["margin_warnings"]:
+        click.echo(f"warning: {w}", err=True)
+    for line in terminal_table(sim.summary):
+        click.echo(line)
+    click.echo(f"-> {output}/summary.json" + ("" if no_report else ", report.html"))
+
+
 @main.command("tune-cueing")
 @click.option("-a", "--algorithm", type=click.Choice(["cwa", "ssc", "mpc"]), required=True,
               help="Algorithm to tune (mpc: its oracle form; the file serves mpc-causal too).")
