@@ -4,6 +4,7 @@ user runs it."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -52,7 +53,7 @@ def test_score_gives_an_algorithms_own_poses_its_simulate_figures(lane_change: P
 
 def test_score_refuses_a_trajectory_outside_the_limits_naming_the_line(lane_change: Path, tmp_path: Path) -> None:
     lines = (lane_change / "ssc_pose.csv").read_text().splitlines()
-    head = [i for i, ln in enumerate(lines) if ln.startswith("time")][0]
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("time"))
     k = head + 400  # a sample in the middle: z lifted 40 cm, beyond the stroke
     cells = lines[k].split(",")
     cells[3] = f"{float(cells[3]) + 0.4:.9f}"
@@ -62,7 +63,7 @@ def test_score_refuses_a_trajectory_outside_the_limits_naming_the_line(lane_chan
     done = _ytgen("score", "lane-change", bad, "-o", tmp_path / "out")
     assert done.returncode == 3 and "Traceback" not in done.stderr, done.stderr
     msg = done.stderr.strip().splitlines()[-1]
-    import re
+
 
     line = int(re.search(r"bad\.csv: line (\d+): ", msg).group(1))  # type: ignore[union-attr]
     assert abs(line - (k + 1)) <= 2 and "limit exceeded on leg" in msg, msg  # the jump's rates fire a sample early
