@@ -259,6 +259,7 @@ class CorruptingProxy:
         self.server = socket.create_server(("127.0.0.1", 0))
         self.port = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
         self.changed = self.repeated = self.dropped = 0
+        self.due: list[str] = []
         self.thread = threading.Thread(target=self._serve, daemon=True)
         self.thread.start()
 
@@ -302,26 +303,41 @@ class CorruptingProxy:
 
     def _damage(self, line: bytes, k: int) -> bytes:
         # Only the log line's own bytes (top bit set, CW 1) are touched: a reply ':' the card sent
-        # in between (top bit clear) passes once and as it is.
+        # in between (top bit clear) passes once and as it is. A damage due on a line too short
+        # for it (a line of another layout) waits for the next line that has the digits.
         def digit(b: int) -> bool:
             return bool(b & 0x80) and chr(b & 0x7F).isdigit()
 
         raw = bytearray(line)
         if k % 20 == 7:
+            self.due.append("change")
+        if k == 30:
+            self.due.append("repeat")
+        if k == 45:
+            self.due.append("drop")
+        if not self.due:
+            return bytes(raw)
+        kind = self.due[0]
+        if kind == "change":
             runs = [j for j in range(12, len(raw) - 7) if all(digit(b) for b in raw[j:j + 7])]
+            if not runs:
+                return bytes(raw)
+            self.due.pop(0)
             j = runs[0] + 4  # a digit inside the first position
             raw[j] = 0x80 | (ord("0") + ((raw[j] & 0x7F) - ord("0") + 5) % 10)
             self.changed += 1
             return bytes(raw)
-        if k == 30:
+        if kind == "repeat":
+            self.due.pop(0)
             self.repeated += 1
             own = bytes(b for b in raw if b & 0x80)
             return bytes(raw) + bytes([0x8A]) + own
-        if k == 45:
-            self.dropped += 1
-            j = next(j for j in range(20, len(raw) - 3) if all(digit(b) for b in raw[j:j + 3]))
-            return bytes(raw[:j] + raw[j + 3:])
-        return bytes(raw)
+        j = next((j for j in range(20, len(raw) - 3) if all(digit(b) for b in raw[j:j + 3])), None)
+        if j is None:
+            return bytes(raw)
+        self.due.pop(0)
+        self.dropped += 1
+        return bytes(raw[:j] + raw[j + 3:])
 
 
 def test_a_corrupting_line_to_the_host_is_caught_by_the_cards_check(tmp_path: Path) -> None:
