@@ -65,8 +65,8 @@ def fmt(v: float | None) -> str:
 
 
 def main() -> None:
-    config = api.simulation_config()
-    margin = config.margin_otolith
+    config = api.simulation_config(margins="thesis")  # the thesis's tables: its preset margins
+    margin = float(config.margin_otolith[0])
     rows: list[str] = ["| table | motion | axis | cell | thesis % | ytgen % | signs agree |", "|---|---|---|---|---|---|---|"]
     counts = {"3.1": [0, 0], "3.2": [0, 0]}
 

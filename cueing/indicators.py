@@ -57,6 +57,9 @@ class ChannelScores:
     delay_at_bound : bool
         The peak lies on the edge of the searched lags: the true delay may lie beyond, and the
         figure is a bound, not a measurement.
+    peak_correlation : float
+        The correlation at that lag (nan if either is constant): beside ``correlation`` it shows
+        a cue that follows the vehicle late, or one in anti-phase (negative at zero lag).
     """
 
     mag: dict[str, float]
@@ -67,6 +70,7 @@ class ChannelScores:
     correlation: float
     delay_s: float
     delay_at_bound: bool = False
+    peak_correlation: float = float("nan")
 
     def mag_total(self, alpha: float) -> float:
         """``alpha (MAG_false + MAG_spurious + MAG_missing) + MAG_scaled``."""
@@ -79,7 +83,8 @@ class ChannelScores:
     def as_dict(self) -> dict[str, object]:
         """JSON-ready form."""
         return {"mag": self.mag, "var": self.var, "mag2": self.mag2, "var2": self.var2, "time_s": self.time_s,
-                "correlation": self.correlation, "delay_s": self.delay_s, "delay_at_bound": self.delay_at_bound}
+                "correlation": self.correlation, "delay_s": self.delay_s, "delay_at_bound": self.delay_at_bound,
+                "peak_correlation": self.peak_correlation}
 
 
 def class_codes(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: bool = False) -> NDArray[np.int8]:
@@ -142,11 +147,12 @@ def classify(s_ref: FloatArray, s_sim: FloatArray, margin: float, *, thesis: boo
 _CODE = {c: i for i, c in enumerate(CLASSES)}
 
 
-def _delay(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, max_lag_s: float) -> float:
+def _delay(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, max_lag_s: float) -> tuple[float, float]:
+    """Lag of the cross-correlation's peak [s] and the correlation there."""
     a = s_ref - s_ref.mean()
     b = s_sim - s_sim.mean()
     if not np.any(a) or not np.any(b):
-        return float("nan")
+        return float("nan"), float("nan")
     max_lag = int(min(max_lag_s / dt_s, a.size - 1))
     n = a.size
     # Linear correlation at lags up to max_lag needs n + max_lag points, not 2 n, of zero padding.
@@ -154,7 +160,8 @@ def _delay(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, max_lag_s: float) 
     xc = np.fft.irfft(np.fft.rfft(b, size) * np.conj(np.fft.rfft(a, size)), size)
     lags = np.concatenate([np.arange(0, max_lag + 1), np.arange(-max_lag, 0)])
     vals = np.concatenate([xc[: max_lag + 1], xc[size - max_lag :]])
-    return float(lags[int(np.argmax(vals))] * dt_s)
+    k = int(np.argmax(vals))
+    return float(lags[k] * dt_s), float(vals[k] / np.sqrt(float(a @ a) * float(b @ b)))
 
 
 def channel_scores(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, margin: float, *, thesis: bool = False,
@@ -202,10 +209,10 @@ def channel_scores(s_ref: FloatArray, s_sim: FloatArray, dt_s: float, margin: fl
         var2[c] = float(np.sqrt(np.sum((de[step] / dt_s) ** 2) * dt_s))
         tim[c] = float(np.count_nonzero(m) * dt_s)
     corr = float(np.corrcoef(s_ref, s_sim)[0, 1]) if np.std(s_ref) > 0 and np.std(s_sim) > 0 else float("nan")
-    delay = _delay(s_ref, s_sim, dt_s, max_lag_s)
+    delay, peak = _delay(s_ref, s_sim, dt_s, max_lag_s)
     max_lag = int(min(max_lag_s / dt_s, s_ref.size - 1)) * dt_s
     at_bound = bool(np.isfinite(delay) and abs(abs(delay) - max_lag) < 0.5 * dt_s)
-    return ChannelScores(mag, var, mag2, var2, tim, corr, delay, at_bound)
+    return ChannelScores(mag, var, mag2, var2, tim, corr, delay, at_bound, peak)
 
 
 def organ_totals(scores: Mapping[str, ChannelScores], alpha: float, beta: float) -> dict[str, dict[str, float]]:
@@ -231,9 +238,97 @@ def organ_totals(scores: Mapping[str, ChannelScores], alpha: float, beta: float)
     return out
 
 
-def objective(totals: Mapping[str, Mapping[str, float]], still: Mapping[str, Mapping[str, float]],
-              floor: Mapping[str, float]) -> float:
-    """The one number that ranks cueings: MAG and VAR, each against a platform standing still.
+#: Weight of the part of a cue beyond the vehicle's (an exaggerated cue; all of a spurious one).
+OVER_WEIGHT = 1.0
+#: Weight of a cue in the wrong direction, on top of the vehicle's cue it leaves missing.
+WRONG_WEIGHT = 2.0
+
+
+def cue_cost(u: FloatArray, v: FloatArray, over: float | None = None, wrong: float | None = None) -> FloatArray:
+    """Per-sample cost of a simulator response ``v`` where the vehicle's is ``u`` (both in units of
+    the organ's perception threshold).
+
+    Along the vehicle's direction: the part of the vehicle's cue missing, ``|u| - |v|``, while
+    ``|v| <= |u|``; the part beyond it, ``over * (|v| - |u|)``, after (a vehicle at 0 makes every
+    response spurious, at ``over``). Against it: ``|u| + wrong * |v|``, the whole cue missing and
+    the reversed response on top. Continuous in ``v``, convex in ``v`` for ``wrong >= 1``, and
+    ``cost(u, 0) = |u|``: standing still costs the vehicle's cue, a reversed cue always more.
+
+    Parameters
+    ----------
+    u, v : ndarray
+        Vehicle and simulator sensor-states, divided by the threshold (same shape).
+    over, wrong : float, optional
+        Weights of an exaggerated or spurious response and of a reversed one (default
+        :data:`OVER_WEIGHT`, :data:`WRONG_WEIGHT`).
+
+    Returns
+    -------
+    cost : ndarray
+        Same shape, >= 0.
+    """
+    over = OVER_WEIGHT if over is None else over
+    wrong = WRONG_WEIGHT if wrong is None else wrong
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    au = np.abs(u)
+    along = v * np.where(u < 0, -1.0, 1.0)  # the response along the vehicle's direction
+    return np.where(u == 0, over * np.abs(v),
+                    np.where(along >= 0, np.where(along <= au, au - along, over * (along - au)),
+                             au - wrong * along))
+
+
+def cue_cost_total(s_ref: FloatArray, s_sim: FloatArray, thresholds: FloatArray, dt_s: float) -> FloatArray:
+    """:func:`cue_cost` summed over time per channel [threshold x s].
+
+    Parameters
+    ----------
+    s_ref, s_sim : (n, k) ndarray
+        Vehicle and simulator sensor-states.
+    thresholds : (k,) ndarray
+        Each channel's perception threshold, in the sensor-state's unit.
+    dt_s : float
+        Sample period [s].
+
+    Returns
+    -------
+    totals : (k,) ndarray
+        Cost per channel.
+    """
+    m = np.asarray(thresholds, dtype=np.float64)
+    return cue_cost(np.asarray(s_ref) / m, np.asarray(s_sim) / m).sum(axis=0) * dt_s
+
+
+def objective(cost: float, baseline: float, floor: float) -> float:
+    """The one number that ranks cueings: the cue cost against the best information-free cueing.
+
+    ``J = cost / baseline``, where ``baseline`` is the cost of the best cueing that knows nothing
+    of the vehicle's time course on that motion (standing still, or the best constant tilt). J = 1
+    is as good as that, 0 is perfect, above 1 is worse. When the vehicle has no cue at all
+    (baseline 0) the cost is divided by ``floor`` instead (every channel at its threshold for the
+    whole motion), so that spurious motion still costs.
+
+    Parameters
+    ----------
+    cost : float
+        :func:`cue_cost_total` of the cueing, summed over channels.
+    baseline : float
+        The same of the best information-free cueing.
+    floor : float
+        Divisor when ``baseline`` is 0.
+
+    Returns
+    -------
+    j : float
+        Dimensionless; lower is better.
+    """
+    return float(cost / baseline) if baseline > 0 else float(cost / floor)
+
+
+def mag_var_objective(totals: Mapping[str, Mapping[str, float]], still: Mapping[str, Mapping[str, float]],
+                      floor: Mapping[str, float]) -> float:
+    """The objective used before :func:`objective` (kept to compare with): MAG and VAR, each
+    against a platform standing still. Gameable: see the module's text.
 
     ``J = (MAG / MAG_still + VAR / VAR_still) / 2``, where MAG and VAR are the totals of both organs
     (they share the model's unit, so they add within MAG and within VAR) and ``*_still`` the same

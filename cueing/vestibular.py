@@ -153,15 +153,16 @@ OTOLITH_THRESHOLD_RANGE_M_S2 = (0.05, 0.3)
 CANAL_THRESHOLD_RANGE_RAD_S = (np.radians(1.0), np.radians(4.0))
 
 
-def margin_warnings(model: VestibularModel, margin_otolith: float, margin_canal: float) -> list[str]:
+def margin_warnings(model: VestibularModel, margin_otolith: float | FloatArray,
+                    margin_canal: float | FloatArray) -> list[str]:
     """Warnings where margins imply detection thresholds outside the plausible ranges.
 
     Parameters
     ----------
     model : VestibularModel
         The model the margins are applied to.
-    margin_otolith, margin_canal : float
-        Margins in the model's output unit.
+    margin_otolith, margin_canal : float or (3,) ndarray
+        Margins in the model's output unit (one, or per axis).
 
     Returns
     -------
@@ -172,15 +173,21 @@ def margin_warnings(model: VestibularModel, margin_otolith: float, margin_canal:
     oto, scc = model.implied_thresholds(margin_otolith, margin_canal)
     lo, hi = OTOLITH_THRESHOLD_RANGE_M_S2
     if np.any(oto < lo) or np.any(oto > hi):
-        out.append(f"otolith margin {margin_otolith:g} {model.output_unit} means a threshold of "
+        out.append(f"otolith margin {_shown(margin_otolith)} {model.output_unit} means a threshold of "
                    f"{', '.join(f'{v:.3g}' for v in oto)} m/s^2 (x, y, z) with model {model.name}; "
                    f"plausible thresholds are {lo:g}..{hi:g} m/s^2")
     lo, hi = CANAL_THRESHOLD_RANGE_RAD_S
     if np.any(scc < lo) or np.any(scc > hi):
-        out.append(f"canal margin {margin_canal:g} {model.output_unit} means a threshold of "
+        out.append(f"canal margin {_shown(margin_canal)} {model.output_unit} means a threshold of "
                    f"{', '.join(f'{np.degrees(v):.3g}' for v in scc)} deg/s (x, y, z) with model {model.name}; "
                    f"plausible thresholds are {np.degrees(lo):g}..{np.degrees(hi):g} deg/s")
     return out
+
+
+def _shown(margin: float | FloatArray) -> str:
+    """A margin as text: one number when it is the same on every axis, else x, y, z."""
+    m = np.atleast_1d(np.asarray(margin, dtype=np.float64))
+    return f"{m[0]:g}" if np.all(m == m[0]) else "(" + ", ".join(f"{v:.3g}" for v in m) + ")"
 
 
 def sensor_states(model: VestibularModel, specific_force: FloatArray, angular_rate: FloatArray,

@@ -179,7 +179,10 @@ def rate_limited_tilt(target_rad: FloatArray, dt_s: float, rate_max: float, acce
         theta += rate * dt_s
         out[k] = theta
         k += 1
-    return np.array(out, dtype=np.float64)
+    # The braking is continuous-time: a target that moves fast near the angle limit can carry the
+    # stepped angle past it, by 0.2 % of it measured (tilt_wn 10 rad/s, 7 deg): the limit holds.
+    # Clipping never raises a rate (|clip(a) - clip(b)| <= |a - b|).
+    return np.clip(np.array(out, dtype=np.float64), -angle_max, angle_max)
 
 
 @dataclass(frozen=True)

@@ -56,7 +56,7 @@ def _stepped_limiter(target: np.ndarray, dt: float, rate_max: float, accel_max: 
         rate += min(max(want - rate, -accel_max * dt), accel_max * dt)
         theta += rate * dt
         out[k] = theta
-    return out
+    return np.clip(out, -angle_max, angle_max)  # the limit holds where the stepped braking passes it
 
 
 @pytest.mark.parametrize("limits", [(0.035, 0.09, 0.3), (0.1, 0.0, 0.3), (0.02, 5.0, 0.1), (0.5, 0.5, 0.05)])

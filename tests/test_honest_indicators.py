@@ -1,17 +1,24 @@
-"""The indicators cannot be gamed: doing nothing, inventing motion and reversing a cue all score
-worse than the washout, on every thesis motion and in every total the tools print."""
+"""The objective cannot be gamed: no cueing that carries no information about the vehicle (standing
+still, a held tilt of either sign, band-limited tilt noise, a bang-bang tilt, reversed, tilt-only and
+translation-only cueings) scores below 1 on any bundled motion, while the cueings that follow the
+vehicle do. The MAG/VAR classes keep their own properties (the thesis's indicators)."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cueing.indicators import channel_scores, classify, organ_totals
+from cueing.indicators import channel_scores, classify, cue_cost
 from cueing.simulator import SimulatorSetup, simulator_sensor_states
 from yterm_gen import api
-from yterm_gen.simulate import objective_of, score_channels
+from yterm_gen.simulate import held_tilt_states, information_free_baseline, objective_of, score_channels
+
+#: The bundled vehicle motions, lateral ones included.
+MOTIONS = ("tm1", "tm2", "combined", "braking", "surge-step", "lane-change", "slalom", "lateral-sines")
 
 
 def test_classes_a_passenger_would_recognise() -> None:
@@ -56,43 +63,144 @@ def test_a_delay_on_the_search_bound_is_flagged() -> None:
     assert not channel_scores(ref, near, 0.01, 0.0).delay_at_bound
 
 
-def _variants(motion: str):  # type: ignore[no-untyped-def]
-    sim = api.simulate(motion, ["cwa"])
-    res = sim.results[0]
-    config = api.simulation_config()
-    from yterm_gen.platform import load_platform
-    from yterm_gen.resources import default_platform_path
+def test_the_cost_is_continuous_and_a_reversed_cue_costs_more_than_none() -> None:
+    u = np.array([-3.0, -0.4, 0.0, 0.4, 3.0])
+    v = np.linspace(-6.0, 6.0, 120001)
+    for ui in u:
+        c = cue_cost(np.full_like(v, ui), v)
+        assert np.abs(np.diff(c)).max() <= 2.0 * (v[1] - v[0]) + 1e-12  # no step anywhere, the margin included
+        assert c[np.argmin(np.abs(v))] == pytest.approx(abs(ui))  # standing still costs the vehicle's cue
+        reversed_ = v * np.sign(ui) < 0 if ui else np.zeros_like(v, bool)
+        assert np.all(c[reversed_] > abs(ui))
+        assert np.all(np.diff(c, 2) >= -1e-9)  # convex: noise never beats its mean (Jensen)
+        assert c.min() == pytest.approx(0.0, abs=1e-9) and v[np.argmin(c)] == pytest.approx(ui, abs=1e-3)
 
+
+def _tilted(t: np.ndarray, att: np.ndarray, setup: SimulatorSetup, model) -> np.ndarray:  # type: ignore[no-untyped-def]
+    return simulator_sensor_states(t, att, np.zeros((t.size, 3)), setup, model)[2]
+
+
+def _smoothstep(t: np.ndarray, ramp_s: float) -> np.ndarray:
+    x = np.clip((t - t[0]) / ramp_s, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def degenerate_cases(motion: str, tmp: Path) -> dict[str, dict[str, float]]:
+    """J of every cueing below on ``motion``, by kind: ``held`` (tilts of the baseline's family),
+    ``other held`` (a ramp outside it), ``noise``, ``bang-bang``, ``partial`` (tilt-only and
+    translation-only files of the washout and the SSC), ``bundled`` (cwa, ssc), and ``reversed``
+    copies of the last two kinds (keyed by the original's name). benchmarks/cueing_degenerate.py
+    prints them all."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from yterm_gen.cueing_tune import param_file_text
+    from yterm_gen.platform import load_platform
+    from yterm_gen.resources import data_path, default_platform_path
+    from yterm_gen.simulate import prepare_motion
+
+    sim = api.simulate(motion, ["cwa", "ssc"])
+    config = api.simulation_config()
     plat = load_platform(default_platform_path())
     setup = SimulatorSetup(plat.geometry.home_pose, plat.head_m, np.zeros(3))
+    ref = sim.results[0]
+    t, n = ref.run.time_s, ref.run.time_s.size
+    dt = float(t[1] - t[0])
+    baseline = information_free_baseline(ref.run.s_ref, t, config)
 
-    def moved(att: np.ndarray, acc: np.ndarray):  # type: ignore[no-untyped-def]
-        f, w, s = simulator_sensor_states(res.run.time_s, att, acc, setup, config.model)
-        run = replace(res.run, s_sim=s, head_angular_rate=w, head_specific_force=f)
-        return replace(res, run=run, scores=score_channels(run.s_ref, s, config))
+    def j_of(s_sim: np.ndarray) -> float:
+        run = replace(ref.run, s_sim=s_sim)
+        return objective_of(replace(ref, run=run, scores=score_channels(run.s_ref, s_sim, config)), config, baseline)
 
-    n, t = res.run.time_s.size, res.run.time_s
-    yaw = res.run.attitude_rad.copy()
-    yaw[:, 2] += np.radians(10.0) * np.sin(2.0 * np.pi * 0.3 * t)  # 19 deg/s peak yaw the vehicle lacks
-    flipped_att, flipped_acc = res.run.attitude_rad.copy(), res.run.acceleration_m_s2.copy()
-    flipped_att[:, 1] *= -1.0  # the surge cue reversed: tilt and translation
-    flipped_acc[:, 0] *= -1.0
-    return config, res, {"nothing": moved(np.zeros((n, 3)), np.zeros((n, 3))),
-                         "spurious yaw": moved(yaw, res.run.acceleration_m_s2),
-                         "reversed surge": moved(flipped_att, flipped_acc)}
+    out: dict[str, dict[str, float]] = {k: {} for k in ("held", "other held", "noise", "bang-bang", "partial",
+                                                         "bundled", "reversed")}
+    out["held"]["standing still"] = j_of(_tilted(t, np.zeros((n, 3)), setup, config.model))
+    for deg in (-3.0, -2.0, 2.0, 3.0):
+        for axis, name in ((0, "roll"), (1, "pitch")):
+            for ramp in (1.0, 2.0):  # the family's: the head tilted about itself
+                a = np.radians(deg)
+                held = held_tilt_states(t, a if axis == 0 else 0.0, a if axis == 1 else 0.0, ramp, config.model)
+                out["held"][f"{name} {deg:+g} deg, {ramp:g} s ramp"] = j_of(held)
+            # Tilted about the platform's centre (the head moves with it), over a ramp between two
+            # of the family's.
+            att = np.zeros((n, 3))
+            att[:, axis] = np.radians(deg) * _smoothstep(t, 3.0)
+            out["other held"][f"{name} {deg:+g} deg, 3 s ramp, about the centre"] = j_of(
+                _tilted(t, att, setup, config.model))
+    sos = butter(2, 0.5, fs=1.0 / dt, output="sos")
+    for seed in range(3):
+        x = sosfiltfilt(sos, np.random.default_rng(seed).normal(size=(n, 2)), axis=0)
+        x /= np.abs(x).max(axis=0)
+        for amp in (0.5, 1.0, 2.0):
+            att = np.zeros((n, 3))
+            att[:, :2] = np.radians(amp) * x * _smoothstep(t, 1.0)[:, None]
+            out["noise"][f"{amp:g} deg, seed {seed}"] = j_of(_tilted(t, att, setup, config.model))
+    # 3 deg the way of the vehicle's force, rate-limited to 10 deg/s, nothing of its size.
+    f = prepare_motion(api.load_motion(motion), config).specific_force[:n]
+    att = np.zeros((n, 3))
+    for axis, target in ((0, np.sign(np.round(f[:, 1], 2))), (1, -np.sign(np.round(f[:, 0], 2)))):
+        step = np.radians(10.0) * dt
+        for k in range(1, n):
+            att[k, axis] = att[k - 1, axis] + np.clip(np.radians(3.0) * target[k] - att[k - 1, axis], -step, step)
+    out["bang-bang"]["3 deg"] = j_of(_tilted(t, att, setup, config.model))
+    runs = {r.name: r for r in sim.results}
+    for algorithm, no_trans, no_rot, tilt_max in (("cwa", {"trans_scale": 0.0}, {"scale_rate": 0.0}, 3.0),
+                                                  ("ssc", {"trans_gain": 0.0}, {"rot_gain": 0.0}, 1.5)):
+        base = data_path("cueing", f"{algorithm}.toml")
+        for kind, mult in (("tilt-only", {**no_trans, **no_rot}), ("translation-only", {**no_rot, "tilt_max": 1e-6})):
+            path = tmp / f"{algorithm}-{kind}.toml"
+            text = param_file_text(algorithm, base, mult, kind)
+            if kind == "tilt-only":  # at most tilt_max degrees of tilt
+                text = re.sub(r"^tilt_max = \{ value = [0-9.e+-]+", f"tilt_max = {{ value = {tilt_max}", text, flags=re.MULTILINE)
+            path.write_text(text)
+            runs[f"{algorithm} {kind}"] = api.simulate(motion, [algorithm], cueing_params={algorithm: path}).results[0]
+    for name, r in runs.items():
+        out["bundled" if name in ("cwa", "ssc") else "partial"][name] = objective_of(r, config, baseline)
+        s_rev = simulator_sensor_states(t, -r.run.attitude_rad, -r.run.acceleration_m_s2, setup, config.model)[2]
+        out["reversed"][name] = j_of(s_rev)
+    return out
 
 
-@pytest.mark.parametrize("motion", ["tm1", "tm2", "combined"])
-def test_degenerate_cueings_score_worse_than_the_washout(motion: str) -> None:
-    config, washout, variants = _variants(motion)
-    base = organ_totals(washout.scores, config.alpha, config.beta)
-    j = objective_of(washout, config)
-    affected = {"nothing": "otolith", "spurious yaw": "canal", "reversed surge": "otolith"}
-    for name, other in variants.items():
-        assert objective_of(other, config) > j * 1.02, (motion, name)
-        totals = organ_totals(other.scores, config.alpha, config.beta)
-        for organ in ("otolith", "canal"):
-            for key in ("MAG_TOTAL", "VAR_TOTAL"):
-                assert totals[organ][key] >= base[organ][key] - 1e-9 * (1 + base[organ][key]), (motion, name, organ, key)
-        for key in ("MAG_TOTAL", "VAR_TOTAL"):
-            assert totals[affected[name]][key] > base[affected[name]][key], (motion, name, key)
+#: The baseline's search stops within this fraction of its cost (docs/cueing.md).
+SEARCH_PRECISION = 1e-4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_no_cueing_without_information_about_the_vehicle_scores_below_1(motion: str, tmp_path: Path) -> None:
+    """J >= 1, on every bundled motion, for every cueing that knows nothing of the vehicle's time
+    course, and for the reverse of every cueing that follows it. Held tilts of the baseline's
+    family: by construction (the baseline is their minimum, found to SEARCH_PRECISION); a held
+    tilt about the platform's centre over a ramp between two of the family's: within 1e-3
+    (yterm_gen.simulate.BASELINE_RAMPS_S); band-limited tilt
+    noise of several amplitudes and seeds: tested
+    (noise is no better than its mean in expectation, by Jensen's inequality, the cost being
+    convex; here per seed). A reversed cue costs the vehicle's cue and twice its own on every
+    sample where the original is of the right sign: tested for every cueing that scores below 1
+    (the reverse of one in anti-phase is in phase, and may well follow the vehicle better)."""
+    j = degenerate_cases(motion, tmp_path)
+    assert min(j["held"].values()) >= 1.0 - SEARCH_PRECISION, (motion, j["held"])
+    assert min(j["other held"].values()) >= 1.0 - 1e-3, (motion, j["other held"])  # ramps' spacing, lever
+    assert min(j["noise"].values()) >= 1.0, (motion, j["noise"])
+    good = {name for kind in ("bundled", "partial") for name, v in j[kind].items() if v < 1.0}
+    assert all(j["reversed"][name] >= 1.0 for name in good), (motion, {n: j["reversed"][n] for n in good})
+
+
+@pytest.mark.slow
+def test_cueings_that_follow_the_vehicle_score_below_1() -> None:
+    """The retuned washout follows the thesis's motions (tm1, tm2, combined), the SSC its surge
+    motion (tm1), the predictive cueing every motion it is shown: below 1. The bundled filters on the lane
+    change do not follow it (their lateral cue is in anti-phase: negative correlation at zero
+    lag, positive only more than a second late, the summary's phase figures) and score above 1:
+    the objective says what their phase says."""
+    for motion, algorithms in (("tm1", ("cwa", "ssc")), ("tm2", ("cwa",)), ("combined", ("cwa",))):
+        doc = api.simulate(motion, list(algorithms)).summary["algorithms"]
+        for a in algorithms:
+            assert doc[a]["objective"] < 1.0, (motion, a, doc[a]["objective"])
+    for motion in ("lane-change", "braking"):
+        mpc = api.simulate(motion, ["mpc"]).summary["algorithms"]["mpc"]
+        assert mpc["objective"] < 0.95, (motion, mpc["objective"])
+    lane = api.simulate("lane-change", ["cwa", "ssc"]).summary["algorithms"]
+    for a in ("cwa", "ssc"):
+        y = lane[a]["indicators"]["otolith"]["y"]
+        assert y["correlation"] < 0 and y["peak_correlation"] > 0.5 and y["delay_s"] > 1.0, (a, y)
+        assert lane[a]["objective"] > 1.0

@@ -73,7 +73,7 @@ def test_simulate_writes_every_output(simulated: tuple[Path, str]) -> None:
                 assert set(s["mag"]) == {"false", "spurious", "scaled", "missing"}
                 assert s["mag"]["false"] >= 0 and s["var"]["scaled"] >= 0
     assert len(doc["comparison"]) == 6
-    assert doc["margin_warnings"] and "canal margin" in doc["margin_warnings"][0]
+    assert doc["margin_warnings"] == []  # perception margins: the thresholds themselves
     assert "ssc vs cwa oto x" in text
     html = (out / "report.html").read_text()
     assert html.count("data:image/svg+xml;base64,") == 7 and "<table>" in html
@@ -167,7 +167,7 @@ def test_derived_margins_and_another_model(tmp_path: Path) -> None:
                      "derived", "--model", "young-meiry")
     assert code == 0, text
     doc = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert doc["margins"]["source"] == "derived" and doc["output_unit"] == "1"
+    assert doc["margins"]["source"] == "perception" and doc["output_unit"] == "1"  # "derived", its former name
     assert not doc["margin_warnings"]
     code, text = run("simulate", str(data_path("motions", "tm1.csv")), "-o", str(tmp_path / "p"), "--model", "nope")
     assert code == 1 and "no such vestibular model" in text
@@ -209,7 +209,8 @@ def test_tune_cueing_writes_a_loadable_file_never_worse_on_training(tmp_path: Pa
     assert doc["train"][0]["objective"] <= 1.0
     _, q = load_params("cwa", tmp_path / "a" / "cwa.toml")
     tuned = {k for k, v in q.items() if v.status == "tuned"}
-    assert tuned == {"trans_wn", "trans_wb", "tilt_wn", "rot_wn"} or doc["train"][0]["objective"] == 1.0
+    assert tuned == {"trans_wn", "trans_wb", "tilt_wn", "rot_wn", "trans_scale", "tilt_rate_max", "tilt_max"} \
+        or doc["train"][0]["objective"] == 1.0
     # Deterministic; the tuned file drives simulate.
     code, text = run(*args, "-o", str(tmp_path / "b"))
     assert (tmp_path / "a" / "cwa.toml").read_bytes() == (tmp_path / "b" / "cwa.toml").read_bytes()

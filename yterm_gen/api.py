@@ -160,7 +160,7 @@ class Simulation:
         return names
 
 
-def simulation_config(*, model: str = "afferent-ym", margins: str = "preset", rate_hz: float = 100.0,
+def simulation_config(*, model: str = "afferent-ym", margins: str = "perception", rate_hz: float = 100.0,
                       stroke_use: float | None = None, head_offset_m: Sequence[float] = (0.0, 0.0, 0.0),
                       rotation_centre_m: Sequence[float] = (0.0, 0.0, 0.0), alpha: float = 2.0, beta: float = 2.0,
                       cueing_params: dict[str, Path | None] | None = None, platform_model: bool = False,
@@ -181,7 +181,7 @@ def simulation_config(*, model: str = "afferent-ym", margins: str = "preset", ra
 
 
 def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("cwa", "ssc"), *,
-             model: str = "afferent-ym", margins: str = "preset", rate_hz: float = 100.0,
+             model: str = "afferent-ym", margins: str = "perception", rate_hz: float = 100.0,
              stroke_use: float | None = None, head_offset_m: Sequence[float] = (0.0, 0.0, 0.0),
              rotation_centre_m: Sequence[float] = (0.0, 0.0, 0.0), cueing_params: dict[str, Path | None] | None = None,
              platform_model: bool = False, gains: str | Path | None = None, alpha: float = 2.0, beta: float = 2.0,
@@ -199,7 +199,8 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     model : str
         Vestibular model: a bundled name (``data/vestibular``) or a TOML file.
     margins : str
-        ``preset`` (the model file's margins) or ``derived`` (from psychophysical thresholds).
+        ``perception`` (the model file's perception thresholds through the model, per organ and
+        axis) or ``thesis`` (the model file's presets, to reproduce the thesis's tables).
     rate_hz : float
         Cueing and evaluation rate [Hz].
     stroke_use : float, optional
@@ -263,7 +264,7 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
 
 
 def score(motion: str | Path | VehicleMotion, poses: str | Path | Sequence[str | Path], *,
-          model: str = "afferent-ym", margins: str = "preset", rate_hz: float = 100.0,
+          model: str = "afferent-ym", margins: str = "perception", rate_hz: float = 100.0,
           head_offset_m: Sequence[float] = (0.0, 0.0, 0.0), alpha: float = 2.0, beta: float = 2.0,
           platform: str | Path | None = None) -> Simulation:
     """Score platform trajectories made elsewhere against a vehicle motion (``ytgen score``).

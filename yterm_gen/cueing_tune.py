@@ -2,10 +2,9 @@
 
 The thesis's future work: tune the cueing parameters by the indicators instead of by hand. The
 objective, per training motion, is the one every ytgen figure ranks by
-(:func:`cueing.indicators.objective`, docs/cueing.md): the otolith and canal totals, in which
-missing and spurious cues count (``MAG_TOTAL = alpha (MAG_false + MAG_spurious + MAG_missing) +
-MAG_scaled``, ``VAR_TOTAL`` likewise with ``beta``), MAG and VAR each against a platform standing
-still. The search minimises it divided by the untuned parameters' value on that motion: 1.0 is the
+(:func:`cueing.indicators.objective`, docs/cueing.md): the cue cost, continuous in the simulator's
+response and in perception thresholds, a reversed cue costing more than none, against the best
+cueing that knows nothing of the vehicle's time course (standing still or a held tilt). The search minimises it divided by the untuned parameters' value on that motion: 1.0 is the
 starting point and lower is better. A run whose peak stroke use exceeds the ceiling is penalised in
 proportion to the excess; a run the platform's limits refuse counts as 10. Over the training
 motions the worst one leads (plus a tenth of the mean's change), so that one motion's large gain
@@ -13,7 +12,7 @@ cannot buy another's loss.
 
 The search varies a few parameters of the algorithm's file (``TUNABLE``) by multipliers on their
 file values, in log space within [1/R, R] (R = 4 unless given), with Nelder-Mead (scipy's method,
-:func:`nelder_mead`): the objective is noisy at class boundaries and has no useful gradient. The
+:func:`nelder_mead`): the objective has kinks (it is piecewise linear in the responses) and no useful gradient. The
 result is judged on motions held out of the training. Every evaluation writes a parameter file
 and loads it through the same validation as ``simulate`` and ``compile``, so what is tuned is
 what they will read.
@@ -37,12 +36,12 @@ from yterm_gen.cueing_config import params_path
 from yterm_gen.errors import ConfigError, InputError, LimitError
 from yterm_gen.parallel import TaskRunner
 from yterm_gen.platform import Platform
-from yterm_gen.simulate import SimulationConfig, objective_of, simulate, still_totals
+from yterm_gen.simulate import Baseline, SimulationConfig, information_free_baseline, objective_of, simulate
 
 #: Parameters searched, per algorithm: bandwidths and gains of each channel.
 TUNABLE = {
-    "cwa": ("trans_wn", "trans_wb", "tilt_wn", "rot_wn"),
-    "ssc": ("trans_gain", "trans_hp_wn", "washout_wn", "tilt_bandwidth", "rot_gain"),
+    "cwa": ("trans_wn", "trans_wb", "tilt_wn", "rot_wn", "trans_scale", "tilt_rate_max", "tilt_max"),
+    "ssc": ("trans_gain", "trans_hp_wn", "washout_wn", "tilt_bandwidth", "rot_gain", "tilt_rate_max", "tilt_max"),
     "mpc": ("false_weight", "excess_quadratic", "weight_jerk", "weight_position", "weight_force"),
 }
 #: Default search range of the multipliers: 1/4 .. 4.
@@ -84,9 +83,9 @@ def param_file_text(algorithm: str, base: Path, multipliers: dict[str, float], n
 
 
 def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
-          param_file: Path | None, stills: dict[str, dict[str, dict[str, float]]] | None = None) -> Score | None:
+          param_file: Path | None, stills: dict[str, Baseline] | None = None) -> Score | None:
     """Totals of one run, or None when the platform's limits refuse it. ``stills`` caches, per
-    motion name, the totals of a platform standing still (the objective's divisor)."""
+    motion name, the best information-free cueing (the objective's divisor)."""
     cfg = replace(config, param_files={**config.param_files, algorithm: param_file})
     try:
         res = simulate(motion, [algorithm], cfg, platform)[0]
@@ -97,21 +96,21 @@ def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platf
     t = organ_totals(res.scores, config.alpha, config.beta)
     still = stills.get(motion.name) if stills is not None else None
     if still is None:
-        still = still_totals(res.run, config)
+        still = information_free_baseline(res.run.s_ref, res.run.time_s, config)
         if stills is not None:
             stills[motion.name] = still
     return Score(t["otolith"]["MAG_TOTAL"], t["otolith"]["VAR_TOTAL"], t["canal"]["MAG_TOTAL"],
-                 t["canal"]["VAR_TOTAL"], float(res.stroke_use.max()), objective_of(res, config, still, t))
+                 t["canal"]["VAR_TOTAL"], float(res.stroke_use.max()), objective_of(res, config, still))
 
 
 #: One scoring task: algorithm, motion, settings, platform, the parameter file (a path, or a
-#: file's text for a trial) and the still platform's totals on that motion (None: compute them).
-ScoreTask = tuple[str, VehicleMotion, SimulationConfig, Platform, "Path | str", "dict[str, dict[str, float]] | None"]
+#: file's text for a trial) and the objective's baseline on that motion (None: compute it).
+ScoreTask = tuple[str, VehicleMotion, SimulationConfig, Platform, "Path | str", "Baseline | None"]
 
 
-def score_task(task: ScoreTask) -> tuple[Score | None, dict[str, dict[str, float]]]:
+def score_task(task: ScoreTask) -> tuple[Score | None, Baseline | None]:
     """Run one scoring task (where a :class:`~yterm_gen.parallel.TaskRunner` sends it); return
-    the score and the still platform's totals on the motion."""
+    the score and the objective's baseline on the motion."""
     algorithm, motion, config, platform, param, still = task
     stills = {} if still is None else {motion.name: still}
     if isinstance(param, str):
@@ -121,7 +120,7 @@ def score_task(task: ScoreTask) -> tuple[Score | None, dict[str, dict[str, float
             result = score(algorithm, motion, config, platform, path, stills)
     else:
         result = score(algorithm, motion, config, platform, param, stills)
-    return result, stills.get(motion.name, still or {})
+    return result, stills.get(motion.name, still)
 
 
 class _Budget(Exception):
@@ -286,15 +285,16 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
             progress(step, fraction, detail)
 
     runner = runner or TaskRunner(jobs=1)
-    # Per motion: the still platform's totals, computed once, by the baseline's tasks.
-    stills: dict[str, dict[str, dict[str, float]]] = {}
+    # Per motion: the objective's baseline, computed once, by the first tasks that run it.
+    stills: dict[str, Baseline] = {}
 
     def score_all_texts(params: list[Path | str], motions: list[VehicleMotion]) -> list[Score | None]:
         """Each parameter file on each motion (parameter-major), in one batch of tasks."""
         tasks = [(algorithm, m, config, platform, param, stills.get(m.name)) for param in params for m in motions]
         out = runner.map(score_task, tasks)
         for (_, m, *_rest), (_, still) in zip(tasks, out, strict=True):
-            stills.setdefault(m.name, still)
+            if still is not None:
+                stills.setdefault(m.name, still)
         return [s for s, _ in out]
 
     base_all = score_all_texts([base_file], train + holdout)

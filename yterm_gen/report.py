@@ -58,6 +58,18 @@ CLASS_SHADES = (("false", "#d62728", 0.35, "false cue"), ("scaled", "#ff7f0e", 0
                 ("missing", "#9467bd", 0.25, "missing cue"), ("spurious", "#8c564b", 0.35, "spurious cue"))
 
 
+def _axis_margin(margin: float | list[float], k: int) -> float:
+    """Axis ``k``'s margin from one per organ or one per axis."""
+    return float(margin[k]) if isinstance(margin, (list, tuple, np.ndarray)) else float(margin)
+
+
+def _axes(margin: float | list[float]) -> str:
+    """A margin as text: one number, or x, y, z."""
+    if isinstance(margin, (list, tuple, np.ndarray)):
+        return "(" + ", ".join(f"{float(v):.3g}" for v in margin) + ")"
+    return f"{float(margin):g}"
+
+
 def sensor_state_items(time_s: FloatArray, s_ref: FloatArray, s_sim: FloatArray, margin: float,
                        label: str) -> list[Line | Band]:
     """Reference and simulator responses with false, scaled, missing and spurious regions shaded.
@@ -137,8 +149,8 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
     """
     parts = [(f"<p>Motion <b>{html.escape(doc['motion']['name'])}</b>, {doc['motion']['duration_s']:.2f} s at "
              f"{doc['rate_hz']:g} Hz; vestibular model <b>{html.escape(doc['vestibular_model'])}</b> "
-             f"({html.escape(doc['output_unit'])}); margins otolith {doc['margins']['otolith']:g}, canal "
-             f"{doc['margins']['canal']:g} ({html.escape(doc['margins']['source'])}); false-cue weights "
+             f"({html.escape(doc['output_unit'])}); margins otolith {_axes(doc['margins']['otolith'])}, canal "
+             f"{_axes(doc['margins']['canal'])} ({html.escape(doc['margins']['source'])}); false-cue weights "
              f"alpha {doc['weights']['alpha']:g}, beta {doc['weights']['beta']:g}; scored on "
              f"{'the platform model' if doc.get('platform_model') else 'the commanded motion'}.</p>")]
     for w in doc["margin_warnings"]:
@@ -150,7 +162,8 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             col = (0 if prefix == "oto" else 3) + k
             panels = []
             for res in results:
-                items = sensor_state_items(res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col], margin,
+                items = sensor_state_items(res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col],
+                                           _axis_margin(margin, k),
                                            "simulator (the panel's algorithm)")
                 panels.append(Panel(items, f"{prefix}_{axis} ({unit})", f"{res.name}: {organ.lower()} {axis}"))
             parts.append(figure(panels, xlabel="time (s)", legend=panels[0].items, alt=f"{organ} {axis}",
@@ -226,7 +239,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
                                  for r in doc["comparison"]], fmt="{:+.1f}"))
     for model_name, cm in doc.get("cross_model", {}).items():
         parts.append(f"<h2>Cross-model evaluation: scored with {html.escape(model_name)} "
-                     f"(margins {cm['margins']['otolith']:.3g} / {cm['margins']['canal']:.3g})</h2>")
+                     f"(margins {_axes(cm['margins']['otolith'])} / {_axes(cm['margins']['canal'])})</h2>")
         rows = [[name, organ, axis, s["mag"]["false"], s["mag"]["scaled"], s["var"]["false"], s["var"]["scaled"]]
                 for name, a in cm["algorithms"].items() for organ in ("otolith", "canal") for axis in "xyz"
                 for s in [a[organ][axis]]]

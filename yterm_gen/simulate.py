@@ -19,8 +19,8 @@ from cueing.indicators import (
     ChannelScores,
     channel_scores,
     comparison_percent,
+    cue_cost_total,
     objective,
-    objective_floor,
     organ_totals,
 )
 from cueing.motion import VehicleMotion, resample, transfer_to_head
@@ -135,10 +135,11 @@ class SimulationConfig:
         Cueing and evaluation rate.
     model : VestibularModel
         Vestibular model for the controllers and the scores.
-    margin_otolith, margin_canal : float
-        Acceptable margins in the model's unit.
+    margin_otolith, margin_canal : (3,) ndarray
+        Acceptable margins per axis in the model's unit (the MAG/VAR classes).
     margin_source : str
-        ``"preset"`` (from the model file) or ``"derived"`` (thresholds through the model).
+        ``"perception"`` (the model file's perception thresholds through the model, per axis) or
+        ``"thesis"`` (the model file's presets, the thesis's).
     head_offset_m : (3,) ndarray
         Head relative to the vehicle's reference point, vehicle axes [m].
     rotation_centre_m : (3,) ndarray
@@ -161,8 +162,8 @@ class SimulationConfig:
 
     rate_hz: float
     model: VestibularModel
-    margin_otolith: float
-    margin_canal: float
+    margin_otolith: FloatArray
+    margin_canal: FloatArray
     margin_source: str
     head_offset_m: FloatArray
     rotation_centre_m: FloatArray
@@ -214,25 +215,38 @@ class AlgorithmResult:
                 "fraction_above_half": float(np.mean(series > 0.5))}
 
 
-def margins_for(model: VestibularModel, source: str) -> tuple[float, float]:
-    """Margins from the model file (``preset``) or from thresholds (``derived``, mean of x and y).
+#: ``--margins`` choices: perception thresholds (per axis, the default) and the thesis's presets;
+#: ``derived`` and ``preset`` are their former names.
+MARGIN_SOURCES = {"perception": "perception", "thesis": "thesis", "derived": "perception", "preset": "thesis"}
+
+
+def margins_for(model: VestibularModel, source: str) -> tuple[FloatArray, FloatArray]:
+    """Margins per axis: from the model file's perception thresholds through the model
+    (``perception``), or its preset margins (``thesis``, the same on every axis).
 
     Parameters
     ----------
     model : VestibularModel
         Model.
     source : str
-        ``"preset"`` or ``"derived"``.
+        A key of :data:`MARGIN_SOURCES`.
 
     Returns
     -------
-    otolith, canal : float
-        Margins in the model's unit.
+    otolith, canal : (3,) ndarray
+        Margins in the model's unit, x, y, z.
     """
-    if source == "preset":
-        return model.margin_otolith, model.margin_canal
+    if MARGIN_SOURCES[source] == "thesis":
+        return np.full(3, float(model.margin_otolith)), np.full(3, float(model.margin_canal))
     oto, scc = model.derived_margins()
-    return float(np.mean(oto[:2])), float(np.mean(scc[:2]))
+    return np.asarray(oto, dtype=np.float64), np.asarray(scc, dtype=np.float64)
+
+
+def cue_thresholds(model: VestibularModel) -> FloatArray:
+    """The objective's unit per channel (oto x, y, z, scc x, y, z): the model file's perception
+    thresholds through the model's band gain, whatever the MAG/VAR margins are."""
+    oto, scc = model.derived_margins()
+    return np.concatenate([oto, scc]).astype(np.float64)
 
 
 def check_run_limits(result: CueingRun, poses: FloatArray, platform: Platform, algorithm: str) -> None:
@@ -392,35 +406,177 @@ def score_channels(s_ref: FloatArray, s_sim: FloatArray, config: SimulationConfi
     """The indicators of every channel (docs/cueing.md), with the configured margins."""
     dt = 1.0 / config.rate_hz
     scores = {}
+    margins = np.concatenate([config.margin_otolith, config.margin_canal])
     for k, ch in enumerate(CHANNELS):
-        margin = config.margin_otolith if ch.startswith("oto") else config.margin_canal
-        scores[ch] = channel_scores(s_ref[:, k], s_sim[:, k], dt, margin)
+        scores[ch] = channel_scores(s_ref[:, k], s_sim[:, k], dt, float(margins[k]))
     return scores
 
 
 def still_states(run: CueingRun, config: SimulationConfig) -> FloatArray:
     """The sensor-states of a passenger on a platform that does not move (gravity only)."""
-    n = run.time_s.size
+    return still_states_of(run.time_s.size, config)
+
+
+def still_totals(run: CueingRun, config: SimulationConfig) -> dict[str, dict[str, float]]:
+    """The MAG/VAR organ totals of a platform standing still on the run's motion (every vehicle
+    cue missing), for the thesis's indicators beside the objective."""
+    return organ_totals(score_channels(run.s_ref, still_states(run, config), config), config.alpha, config.beta)
+
+
+#: The information-free cueings the objective's baseline is the best of: standing still, and a
+#: tilt in roll and pitch ramped in (smoothstep) over one of these times from the motion's start
+#: and held, of at most BASELINE_TILT_MAX_RAD on either axis. Between two neighbouring ramps the
+#: best held tilt's cost changes by less than 1e-3 of it on the bundled motions (measured: at most
+#: 2e-5 for a 3 s ramp when the grid was 1, 2, 4 s).
+BASELINE_RAMPS_S = (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0)
+BASELINE_TILT_MAX_RAD = float(np.radians(10.0))
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """The best cueing that knows nothing of the vehicle's time course on a motion.
+
+    Attributes
+    ----------
+    cost : float
+        Its cue cost, all channels [threshold x s]: the objective's divisor.
+    still_cost : float
+        The cost of standing still.
+    roll_rad, pitch_rad, ramp_s : float
+        The held tilt and its ramp (zero tilt: standing still is the best).
+    floor : float
+        Divisor when the vehicle has no cue at all: every channel at its threshold throughout.
+    """
+
+    cost: float
+    still_cost: float
+    roll_rad: float
+    pitch_rad: float
+    ramp_s: float
+    floor: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        kind = "still" if self.roll_rad == 0.0 and self.pitch_rad == 0.0 else "constant tilt"
+        return {"kind": kind, "cost": self.cost, "still_cost": self.still_cost,
+                "roll_deg": float(np.degrees(self.roll_rad)), "pitch_deg": float(np.degrees(self.pitch_rad)),
+                "ramp_s": self.ramp_s}
+
+
+def held_tilt_states(time_s: FloatArray, roll_rad: float, pitch_rad: float, ramp_s: float,
+                     model: VestibularModel) -> FloatArray:
+    """Sensor-states of a head tilted by ``roll_rad``, ``pitch_rad`` (ramped in by a smoothstep
+    over ``ramp_s`` from the first sample, then held), turning about itself."""
+    from cueing.simulator import head_motion
+
+    t = np.asarray(time_s, dtype=np.float64)
+    x = np.clip((t - t[0]) / ramp_s, 0.0, 1.0)
+    shape = x * x * (3.0 - 2.0 * x)
+    att = np.zeros((t.size, 3))
+    att[:, 0], att[:, 1] = roll_rad * shape, pitch_rad * shape
+    f, w = head_motion(t, att, np.zeros((t.size, 3)), np.zeros(3))
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.01
+    return sensor_states(model, f, w, dt)
+
+
+def _golden(f: Callable[[float], float], lo: float, hi: float, tol: float) -> tuple[float, float]:
+    """Minimum of a convex function on [lo, hi] by golden-section search: (argument, value)."""
+    r = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = f(c), f(d)
+    while b - a > tol:
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - r * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + r * (b - a)
+            fd = f(d)
+    x = 0.5 * (a + b)
+    return x, f(x)
+
+
+def _coordinate_search(f: Callable[[FloatArray], float], x0: FloatArray, half: float, tol: float,
+                       rounds: int) -> tuple[FloatArray, float]:
+    """A convex function of roll and pitch minimised one axis at a time, within ``x0 +- half``
+    (clipped to the tilt bound), ``rounds`` times over."""
+    x = np.array(x0, dtype=np.float64)
+    lim = BASELINE_TILT_MAX_RAD
+    value = f(x)
+    for _ in range(rounds):
+        for i in range(2):
+            def along(v: float, i: int = i) -> float:
+                y = x.copy()
+                y[i] = v
+                return f(y)
+
+            v, fv = _golden(along, max(-lim, x[i] - half), min(lim, x[i] + half), tol)
+            if fv <= value:
+                x[i], value = v, fv
+    return x, value
+
+
+def information_free_baseline(s_ref: FloatArray, time_s: FloatArray, config: SimulationConfig) -> Baseline:
+    """The objective's divisor: the cue cost of the best of standing still and the held tilts of
+    :data:`BASELINE_RAMPS_S` (roll and pitch searched within :data:`BASELINE_TILT_MAX_RAD`).
+
+    The cost is convex in the response and the response nearly linear in the tilt: each ramp's
+    best tilt is found on the linearised responses (exact to 0.5 % of the angle at 10 degrees),
+    axis by axis by golden-section search; the best three ramps' are then refined on the exact
+    responses within a degree. Measured: 0.5 s for a 32 s motion at 100 Hz.
+    """
+    m = cue_thresholds(config.model)
+    dt = 1.0 / config.rate_hz
+    n = s_ref.shape[0]
+    still = still_states_of(n, config)
+    still_cost = float(cue_cost_total(s_ref, still, m, dt).sum())
+    floor = float(m.size * (time_s[-1] - time_s[0])) if n > 1 else float(m.size * dt)
+    one = float(np.radians(1.0))
+    found = []
+    for ramp in BASELINE_RAMPS_S:
+        h_r = (held_tilt_states(time_s, one, 0.0, ramp, config.model) - still) / one
+        h_p = (held_tilt_states(time_s, 0.0, one, ramp, config.model) - still) / one
+
+        def linear(a: FloatArray, h_r: FloatArray = h_r, h_p: FloatArray = h_p) -> float:
+            return float(cue_cost_total(s_ref, still + a[0] * h_r + a[1] * h_p, m, dt).sum())
+
+        x, value = _coordinate_search(linear, np.zeros(2), BASELINE_TILT_MAX_RAD, 2e-5, 3)
+        found.append((value, ramp, x))
+    best = (still_cost, 0.0, np.zeros(2))
+    for _, ramp, x in sorted(found, key=lambda f: f[0])[:3]:
+        def exact(a: FloatArray, ramp: float = ramp) -> float:
+            return float(cue_cost_total(s_ref, held_tilt_states(time_s, a[0], a[1], ramp, config.model), m,
+                                        dt).sum())
+
+        x, cost = _coordinate_search(exact, x, float(np.radians(1.0)), 1e-6, 2)
+        if cost < best[0]:
+            best = (cost, ramp, x)
+    cost, ramp, x = best
+    if cost >= still_cost:
+        return Baseline(still_cost, still_cost, 0.0, 0.0, 0.0, floor)
+    return Baseline(cost, still_cost, float(x[0]), float(x[1]), ramp, floor)
+
+
+def still_states_of(n: int, config: SimulationConfig) -> FloatArray:
+    """The sensor-states of a passenger on a platform that does not move, ``n`` samples."""
     f = np.tile(-GRAVITY_W, (n, 1))
     return sensor_states(config.model, f, np.zeros((n, 3)), 1.0 / config.rate_hz)
 
 
-def still_totals(run: CueingRun, config: SimulationConfig) -> dict[str, dict[str, float]]:
-    """The organ totals of a platform standing still on the run's motion (every vehicle cue
-    missing): the objective's divisor, the same for every algorithm on that motion."""
-    return organ_totals(score_channels(run.s_ref, still_states(run, config), config), config.alpha, config.beta)
+def cue_cost_of(res: AlgorithmResult, config: SimulationConfig) -> float:
+    """A run's cue cost, all channels [threshold x s]."""
+    return float(cue_cost_total(res.run.s_ref, res.run.s_sim, cue_thresholds(config.model), 1.0 / config.rate_hz).sum())
 
 
-def objective_of(res: AlgorithmResult, config: SimulationConfig, still: dict[str, dict[str, float]] | None = None,
-                 totals: dict[str, dict[str, float]] | None = None) -> float:
-    """The ranking number of one run (:func:`cueing.indicators.objective`): its MAG and VAR totals
-    against a platform standing still on the same motion; 1 = as good as not moving. ``still``
-    (:func:`still_totals`) and ``totals`` (the run's organ totals) are computed when not given."""
-    totals = totals if totals is not None else organ_totals(res.scores, config.alpha, config.beta)
-    still = still if still is not None else still_totals(res.run, config)
-    duration = float(res.run.time_s[-1] - res.run.time_s[0])
-    floor = objective_floor([config.margin_otolith] * 3 + [config.margin_canal] * 3, duration)
-    return objective(totals, still, floor)
+def objective_of(res: AlgorithmResult, config: SimulationConfig, baseline: Baseline | None = None) -> float:
+    """The ranking number of one run (:func:`cueing.indicators.objective`): its cue cost against
+    the best information-free cueing on the same motion (:func:`information_free_baseline`,
+    computed when not given); 1 = as good as that."""
+    if baseline is None:
+        baseline = information_free_baseline(res.run.s_ref, res.run.time_s, config)
+    return objective(cue_cost_of(res, config), baseline.cost, baseline.floor)
 
 
 def _run_mpc(name: str, params: MPCParams, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
@@ -605,7 +761,8 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         JSON-ready summary.
     """
     algos: dict[str, Any] = {}
-    still = still_totals(results[0].run, config)  # the vehicle's reference is every run's
+    # The vehicle's reference is every run's: one baseline for them all.
+    baseline = information_free_baseline(results[0].run.s_ref, results[0].run.time_s, config)
     for res in results:
         totals = organ_totals(res.scores, config.alpha, config.beta)
         tilt_rate = np.abs(np.diff(res.run.tilt_rad, axis=0)).max() / (1.0 / config.rate_hz)
@@ -628,7 +785,8 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
             "peak_rotation_rate_deg_s": float(np.degrees(rotation_rate)),
             "indicators": _axis_rows(res),
             "totals": totals,
-            "objective": objective_of(res, config, still, totals),
+            "objective": objective_of(res, config, baseline),
+            "cue_cost": cue_cost_of(res, config),
         }
     base = results[0]
     rows = []
@@ -652,7 +810,10 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         "rate_hz": config.rate_hz,
         "vestibular_model": config.model.name,
         "output_unit": config.model.output_unit,
-        "margins": {"otolith": config.margin_otolith, "canal": config.margin_canal, "source": config.margin_source},
+        "margins": {"otolith": config.margin_otolith, "canal": config.margin_canal,
+                    "source": MARGIN_SOURCES[config.margin_source]},
+        "objective_unit": {"otolith": cue_thresholds(config.model)[:3], "canal": cue_thresholds(config.model)[3:]},
+        "objective_baseline": baseline.as_dict(),
         "margin_warnings": margin_warnings(config.model, config.margin_otolith, config.margin_canal),
         "weights": {"alpha": config.alpha, "beta": config.beta},
         "stroke_target": config.stroke_target,
@@ -694,7 +855,11 @@ def terminal_table(doc: dict[str, Any]) -> list[str]:
         lines.append(f"{name:<12} {a['objective']:6.3f} {t['otolith']['MAG_TOTAL']:9.1f} {t['otolith']['VAR_TOTAL']:9.1f} "
                      f"{t['canal']['MAG_TOTAL']:8.1f} {t['canal']['VAR_TOTAL']:8.1f} {a['peak_stroke_use']:6.0%} "
                      f"{so['mean']:6.0%} {a['peak_rotation_rate_deg_s']:9.1f}")
-    lines.append("J: 1 = as good as a platform standing still, lower is better (docs/cueing.md)")
+    base = doc["objective_baseline"]
+    held = ("standing still" if base["kind"] == "still" else
+            f"a tilt held from the start, roll {base['roll_deg']:.2f} deg, pitch {base['pitch_deg']:.2f} deg")
+    lines.append(f"J: 1 = as good as the best cueing that knows nothing of the vehicle's time course (here {held}), "
+                 "lower is better (ytgen docs cueing)")
     lines.append(f"{'otolith MAG':<12} {'axis':<4} {'false':>8} {'spurious':>9} {'scaled':>8} {'missing':>8} {'corr':>6}")
     for name, a in doc["algorithms"].items():
         for axis in "xyz":
@@ -702,6 +867,17 @@ def terminal_table(doc: dict[str, Any]) -> list[str]:
             corr = "   n/a" if s["correlation"] is None else f"{s['correlation']:6.2f}"
             lines.append(f"{name:<12} {axis:<4} {s['mag']['false']:8.1f} {s['mag']['spurious']:9.1f} "
                          f"{s['mag']['scaled']:8.1f} {s['mag']['missing']:8.1f} {corr}")
+    lines.append(f"{'phase':<12} {'channel':<7} {'corr at 0':>9} {'peak corr':>9} {'at lag s':>8}")
+    for name, a in doc["algorithms"].items():
+        for organ, prefix in (("otolith", "oto"), ("canal", "scc")):
+            for axis in "xyz":
+                s = a["indicators"][organ][axis]
+                if s["correlation"] is None or s.get("peak_correlation") is None:
+                    continue
+                bound = " (search bound)" if s["delay_at_bound"] else ""
+                lines.append(f"{name:<12} {prefix}_{axis:<3} {s['correlation']:9.2f} {s['peak_correlation']:9.2f} "
+                             f"{s['delay_s']:8.2f}{bound}")
+
     def pct(v: float | None) -> str:
         return "n/a" if v is None else no_negative_zero(f"{v:+.1f} %")
 

@@ -478,7 +478,11 @@ def _fixed_point(values: NDArray[Any], fmt: str) -> NDArray[np.uint8] | None:
 
 def json_ready(value: Any) -> Any:
     """A copy with every NaN or infinite float replaced by None (valid JSON, ``null``) and numpy's
-    booleans made Python's."""
+    booleans, floats and arrays made Python's."""
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.floating):
+        value = float(value)
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):

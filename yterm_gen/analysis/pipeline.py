@@ -196,7 +196,7 @@ class RunAnalysis:
     s_ref: FloatArray | None
     states: dict[str, FloatArray]
     scores: dict[str, dict[str, ChannelScores]]
-    margins: tuple[float, float] | None
+    margins: tuple[FloatArray, FloatArray] | None
     #: Output unit of the vestibular model the sensor-states are in ("" without a reference).
     unit: str = ""
     #: Share of the motion's samples the log covers (1 for a complete run).
@@ -293,14 +293,17 @@ def analyze_run(inputs: RunInputs, platform: Platform, daq_setup: DaqSetup | Non
         unit = model.output_unit
         assert inputs.reference is not None
         s_ref = inputs.reference["s_ref"][covered]
-        margins = (float(cue["margins"]["otolith"]), float(cue["margins"]["canal"]))
+        # One margin per organ (manifests before per-axis margins) or one per axis.
+        per_axis = np.concatenate([np.broadcast_to(np.asarray(cue["margins"][o], dtype=np.float64), (3,))
+                                   for o in ("otolith", "canal")])
+        margins = (per_axis[:3].copy(), per_axis[3:].copy())
         gdt = float(grid[1] - grid[0])
         states["planned"] = inputs.reference["s_sim"][covered]
         for hm in (commanded, kin, imu):
             if hm is not None:
                 states[hm.source] = sensor_states(model, hm.specific_force, hm.angular_rate, gdt)
         for name, s in states.items():
-            scores[name] = {ch: channel_scores(s_ref[:, k], s[:, k], gdt, margins[0] if k < 3 else margins[1])
+            scores[name] = {ch: channel_scores(s_ref[:, k], s[:, k], gdt, float(per_axis[k]))
                             for k, ch in enumerate(CHANNELS)}
     return RunAnalysis(inputs, clock, act, grid, commanded, kin, imu, fit, s_ref, states, scores, margins, unit,
                        float(covered.mean()), ending, np.asarray(platform.geometry.home_pose, dtype=np.float64))

@@ -114,7 +114,7 @@ def _figures(res: RunAnalysis, window: tuple[float, float] | None = None) -> lis
         states = []
         ref, sim = res.s_ref[sg], res.states[source][sg]
         for k, ch in enumerate(CHANNELS):
-            margin = res.margins[0] if k < 3 else res.margins[1]
+            margin = float(res.margins[0][k] if k < 3 else res.margins[1][k - 3])
             organ = "otolith" if k < 3 else "canal"
             items = sensor_state_items(tg, ref[:, k], sim[:, k], margin, f"platform ({source})")
             states.append(Panel(items, f"{ch} [{unit}]", f"{organ} {ch[-1]} (margin {margin:g} {unit})"))

@@ -80,9 +80,12 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
 @_platform_option
 @click.option("--model", default="afferent-ym", show_default=True,
               help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")
-@click.option("--margins", type=click.Choice(["preset", "derived"]), default="preset", show_default=True,
-              help="Acceptable margins: the model file's presets (the thesis's 0.9 and 4.001 spikes/s) "
-                   "or derived from psychophysical thresholds through the model.")
+@click.option("--margins", type=click.Choice(["perception", "thesis", "derived", "preset"]), default="perception",
+              show_default=True,
+              help="Margins of the MAG/VAR classes: the model file's perception thresholds through the model, per "
+                   "organ and axis, or the thesis's presets (0.9 and 4.001 spikes/s, to reproduce its tables); "
+                   "derived and preset are their former names. The objective J is in perception thresholds "
+                   "either way.")
 @click.option("--rate", type=click.FloatRange(10.0, 2000.0), default=100.0, show_default=True,
               help="Cueing and evaluation rate [Hz].")
 @click.option("--stroke-use", type=click.FloatRange(0.01, 1.0), default=None,
@@ -162,8 +165,8 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
 @_platform_option
 @click.option("--model", default="afferent-ym", show_default=True,
               help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")
-@click.option("--margins", type=click.Choice(["preset", "derived"]), default="preset", show_default=True,
-              help="Acceptable margins, as for ytgen simulate.")
+@click.option("--margins", type=click.Choice(["perception", "thesis", "derived", "preset"]), default="perception",
+              show_default=True, help="Margins of the MAG/VAR classes, as for ytgen simulate.")
 @click.option("--rate", type=click.FloatRange(10.0, 2000.0), default=100.0, show_default=True,
               help="Evaluation rate [Hz].")
 @click.option("--head-offset", default="0,0,0", callback=_vector3, show_default=True,

@@ -354,11 +354,13 @@ def compile_file(path: Path, opts: CompileOptions) -> Compiled:
     if traj.cueing_doc is not None:
         j = float(traj.cueing_doc["algorithms"][opts.algorithm]["objective"])
         if j >= 1.0:
-            # The objective's scale: standing still scores 1 (docs/cueing.md).
+            # The objective's scale: the best cueing that knows nothing of the vehicle scores 1.
+            base = traj.cueing_doc["objective_baseline"]
+            held = "standing still" if base["kind"] == "still" else "a held tilt"
             cueing_warnings.append(f"the {opts.algorithm} cueing scores J = {j:.3f} on {path.name}, no better than "
-                                   "the platform standing still (J = 1): the passenger would feel more of what the "
-                                   "vehicle does not do than of what it does; try another --algorithm, or "
-                                   "ytgen tune-cueing (ytgen docs cueing)")
+                                   f"a cueing that knows nothing of the vehicle ({held} here, J = 1): its cues "
+                                   "cost the passenger as much as they convey; see its phase figures (ytgen "
+                                   "simulate), try another --algorithm, or ytgen tune-cueing (ytgen docs cueing)")
     return Compiled(name, files, summary_lines, manifest, report_html, cueing_warnings + drive_warnings,
                     card_warnings)
 

@@ -62,8 +62,8 @@ def load_input(path: Path, opts: CompileOptions, platform: Platform) -> Trajecto
         )
 
         model = load_vestibular(opts.model)
-        mo, mc = margins_for(model, "preset")
-        config = SimulationConfig(opts.cueing_rate_hz, model, mo, mc, "preset", np.zeros(3), np.zeros(3),
+        mo, mc = margins_for(model, "perception")
+        config = SimulationConfig(opts.cueing_rate_hz, model, mo, mc, "perception", np.zeros(3), np.zeros(3),
                                   opts.stroke_use, param_files={PARAM_FILE_OF[opts.algorithm]: opts.cueing_params})
         vehicle = read_vehicle_motion(path)
         head = prepare_motion(vehicle, config)
