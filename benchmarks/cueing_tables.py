@@ -37,8 +37,8 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 from click.testing import CliRunner
 
 from yterm_gen.cli import main as cli
+from yterm_gen.cueing_run import ALGORITHMS
 from yterm_gen.resources import data_path
-from yterm_gen.simulate import ALGORITHMS
 
 MOTIONS = ("combined", "lane-change")
 CROSS_MODELS = ("young-meiry", "telban-cardullo")

@@ -96,7 +96,7 @@ def test_predictive_plans_stay_within_what_the_drive_delivers(tmp_path: Path, pl
     # amplifier (as the servo model reads it): a plan that used the rating saturated the drive and
     # left its path by 77 mm. Planned against the drive, the platform tracks it within a few mm,
     # under the card's 5 mm error limit.
-    from yterm_gen.simulate import SimulationConfig, drive_force_limit
+    from yterm_gen.cueing_run import SimulationConfig, drive_force_limit
 
     vm = MODEL
     config = SimulationConfig(100.0, vm, vm.margin_otolith, vm.margin_canal, "preset", np.zeros(3), np.zeros(3), 0.6)

@@ -15,7 +15,7 @@ import pytest
 from cueing.indicators import channel_scores, classify, cue_cost
 from cueing.simulator import SimulatorSetup, simulator_sensor_states
 from yterm_gen import api
-from yterm_gen.simulate import held_tilt_states, information_free_baseline, objective_of, score_channels
+from yterm_gen.cueing_run import held_tilt_states, information_free_baseline, objective_of, score_channels
 
 #: The bundled vehicle motions, lateral ones included.
 MOTIONS = ("tm1", "tm2", "combined", "braking", "surge-step", "lane-change", "slalom", "lateral-sines")
@@ -93,10 +93,10 @@ def degenerate_cases(motion: str, tmp: Path) -> dict[str, dict[str, float]]:
     prints them all."""
     from scipy.signal import butter, sosfiltfilt
 
+    from yterm_gen.cueing_run import prepare_motion
     from yterm_gen.cueing_tune import param_file_text
     from yterm_gen.platform import load_platform
     from yterm_gen.resources import data_path, default_platform_path
-    from yterm_gen.simulate import prepare_motion
 
     sim = api.simulate(motion, ["cwa", "ssc"])
     config = api.simulation_config()
@@ -171,7 +171,7 @@ def test_no_cueing_without_information_about_the_vehicle_scores_below_1(motion: 
     course, and for the reverse of every cueing that follows it. Held tilts of the baseline's
     family: by construction (the baseline is their minimum, found to SEARCH_PRECISION); a held
     tilt about the platform's centre over a ramp between two of the family's: within 1e-3
-    (yterm_gen.simulate.BASELINE_RAMPS_S); band-limited tilt
+    (yterm_gen.cueing_run.BASELINE_RAMPS_S); band-limited tilt
     noise of several amplitudes and seeds: tested
     (noise is no better than its mean in expectation, by Jensen's inequality, the cost being
     convex; here per seed). A reversed cue costs the vehicle's cue and twice its own on every

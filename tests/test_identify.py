@@ -249,7 +249,7 @@ def test_emulate_servo_load_and_passenger_options_take_effect(tmp_path: Path) ->
 
 def test_simulate_platform_model_takes_the_servo_file(tmp_path: Path) -> None:
     from yterm_gen.api import simulation_config
-    from yterm_gen.simulate import config_profile, make_plant
+    from yterm_gen.cueing_run import config_profile, make_plant
 
     servo = tmp_path / "servo.toml"
     servo.write_text(HIDDEN_A)

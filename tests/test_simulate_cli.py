@@ -232,7 +232,7 @@ def test_tune_cueing_writes_a_loadable_file_never_worse_on_training(tmp_path: Pa
 
 def test_cli_offers_exactly_the_algorithms_simulate_knows() -> None:
     from yterm_gen.cli import CUEING_ALGORITHMS
-    from yterm_gen.simulate import ALGORITHM_NAMES
+    from yterm_gen.cueing_run import ALGORITHM_NAMES
 
     assert set(CUEING_ALGORITHMS) == set(ALGORITHM_NAMES)
 

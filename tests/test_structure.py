@@ -75,6 +75,11 @@ def test_no_import_circles_inside_yterm_gen() -> None:
     for name in graph:
         if name.startswith("yterm_gen.servo"):
             assert not any(m.startswith("yterm_gen.emulator") for m in reach(name)), name
+    # The cueing run sits below the commands that need one: compile, score and tune-cueing never
+    # borrow the simulate command's module.
+    for name in graph:
+        if name.startswith(("yterm_gen.compiler", "yterm_gen.cueing_run", "yterm_gen.cueing_tune", "yterm_gen.score")):
+            assert "yterm_gen.simulate" not in reach(name), name
 
 
 @pytest.mark.parametrize("pkg", ["kinematics", "cueing"])

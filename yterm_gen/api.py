@@ -7,7 +7,7 @@ units (docs/conventions.md), writes nothing unless asked (``.write(folder)``), a
 back as pandas DataFrames, with the same columns as the CSV files the commands write.
 
 See docs/api.md for a worked example (run by the test suite). Import it as ``from yterm_gen import
-api`` (``yterm_gen.simulate`` is the module behind it, not this function).
+api`` (``yterm_gen.cueing_run`` is the module behind its simulate, not this function).
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from cueing.motion import VehicleMotion
     from yterm_gen.analysis.pipeline import RunAnalysis
     from yterm_gen.compiler.build import Compiled
+    from yterm_gen.cueing_run import AlgorithmResult, SimulationConfig
     from yterm_gen.platform import Platform
-    from yterm_gen.simulate import AlgorithmResult, SimulationConfig
 
 __all__ = ["Analysis", "Simulation", "analyze", "compile_motion", "load_motion", "motion_path", "run_emulated", "score",
            "simulate"]
@@ -77,7 +77,7 @@ def load_motion(source: str | Path) -> VehicleMotion:
     motion : VehicleMotion
         Time [s], specific force [m/s^2] and angular rate [rad/s] in vehicle axes.
     """
-    from yterm_gen.simulate import read_vehicle_motion
+    from yterm_gen.cueing_run import read_vehicle_motion
 
     return read_vehicle_motion(motion_path(source))
 
@@ -169,7 +169,7 @@ def simulation_config(*, model: str = "afferent-ym", margins: str = "perception"
     import numpy as np
 
     from yterm_gen.cueing_config import load_vestibular
-    from yterm_gen.simulate import SimulationConfig, margins_for
+    from yterm_gen.cueing_run import SimulationConfig, margins_for
 
     vm = load_vestibular(model)
     mo, mc = margins_for(vm, margins)
@@ -238,8 +238,8 @@ def simulate(motion: str | Path | VehicleMotion, algorithms: Iterable[str] = ("c
     """
     from cueing.motion import VehicleMotion
     from yterm_gen.cueing_config import load_vestibular
-    from yterm_gen.simulate import cross_model, summary, timings_doc
-    from yterm_gen.simulate import simulate as run_simulation
+    from yterm_gen.cueing_run import cross_model, summary, timings_doc
+    from yterm_gen.cueing_run import simulate as run_simulation
     from yterm_gen.tables import json_ready
 
     plat = _platform(platform, servo)
@@ -287,8 +287,8 @@ def score(motion: str | Path | VehicleMotion, poses: str | Path | Sequence[str |
         (keyed by its stem).
     """
     from cueing.motion import VehicleMotion
+    from yterm_gen.cueing_run import summary
     from yterm_gen.score import entry_name, score_trajectory
-    from yterm_gen.simulate import summary
     from yterm_gen.trajectories import read_poses
 
     plat = _platform(platform)

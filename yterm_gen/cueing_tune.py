@@ -33,10 +33,10 @@ from cueing.indicators import organ_totals
 from cueing.motion import VehicleMotion
 from yterm_gen.config import read_toml, toml_value
 from yterm_gen.cueing_config import params_path
+from yterm_gen.cueing_run import Baseline, SimulationConfig, information_free_baseline, objective_of, simulate
 from yterm_gen.errors import ConfigError, InputError, LimitError
 from yterm_gen.parallel import TaskRunner
 from yterm_gen.platform import Platform
-from yterm_gen.simulate import Baseline, SimulationConfig, information_free_baseline, objective_of, simulate
 
 #: Parameters searched, per algorithm: bandwidths and gains of each channel.
 TUNABLE = {

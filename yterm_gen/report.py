@@ -138,7 +138,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
     Parameters
     ----------
     doc : dict
-        The summary from :func:`yterm_gen.simulate.summary`.
+        The summary from :func:`yterm_gen.cueing_run.summary`.
     results : sequence of AlgorithmResult
         The runs.
 

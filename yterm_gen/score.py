@@ -21,9 +21,9 @@ from cueing.simulator import CueingRun, pose_head_motion, stroke_use, stroke_use
 from cueing.vestibular import sensor_states
 from kinematics.trajectory import gradient
 from yterm_gen.compiler.interp import akima
+from yterm_gen.cueing_run import AlgorithmResult, SimulationConfig, prepare_motion, score_channels
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
-from yterm_gen.simulate import AlgorithmResult, SimulationConfig, prepare_motion, score_channels
 from yterm_gen.trajectories import PoseTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -45,7 +45,7 @@ def score_trajectory(motion: VehicleMotion, traj: PoseTrajectory, config: Simula
     Parameters
     ----------
     motion : VehicleMotion
-        The vehicle motion at its reference point (as :func:`~yterm_gen.simulate.simulate` takes it).
+        The vehicle motion at its reference point (as :func:`~yterm_gen.cueing_run.simulate` takes it).
     traj : PoseTrajectory
         Platform poses (absolute, base frame), time from the motion's start.
     config : SimulationConfig

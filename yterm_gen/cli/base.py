@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 # Commands import what they use when they run (numpy, the kinematics, the compiler...), so that
 # ``ytgen --help`` and a usage error answer at once.
 
-#: Cueing algorithms (yterm_gen.simulate.ALGORITHM_NAMES describes them; a test keeps the two equal).
+#: Cueing algorithms (yterm_gen.cueing_run.ALGORITHM_NAMES describes them; a test keeps the two equal).
 CUEING_ALGORITHMS = ("cwa", "ssc", "ssc-cascade", "mpc", "mpc-causal")
 
 

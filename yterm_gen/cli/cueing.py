@@ -232,17 +232,17 @@ def tune_cueing_cmd(algorithm: str, train: tuple[Path, ...], holdout: tuple[Path
                     search_range: float, jobs: int | None, scheduler: str | None) -> None:
     """Tune a cueing algorithm's parameters on the indicators, judged on held-out motions.
 
-    Minimises the ranking objective J (ytgen docs cueing: MAG and VAR totals with missing, spurious
-    and false cues weighted 2, each against a platform standing still) relative to the starting
-    parameters, on the worst training motion, with the peak stroke use kept under the ceiling.
+    Minimises the ranking objective J (ytgen docs cueing: the cue cost in perception thresholds,
+    a reversed cue costing more than none, against the best cueing that knows nothing of the
+    vehicle) relative to the starting parameters, on the worst training motion, with the peak stroke use kept under the ceiling.
     Writes OUT/<algorithm>.toml (use it with simulate --cueing-params or compile --cueing-params)
     and OUT/summary.json with before/after on the training and held-out motions. Each
     evaluation scores its motions side by side on --jobs processes (or a Dask --scheduler), with
     the same result as one by one. See ytgen docs cueing.
     """
     from yterm_gen.api import simulation_config
+    from yterm_gen.cueing_run import read_vehicle_motion
     from yterm_gen.cueing_tune import tune
-    from yterm_gen.simulate import read_vehicle_motion
     from yterm_gen.tables import staged_outputs
 
     params_file = _renamed(params_file, old_params_file, "--cueing-params", "--params")

@@ -48,11 +48,11 @@ class Trajectory:
 def load_input(path: Path, opts: CompileOptions, platform: Platform) -> Trajectory:
     table = read_table(path)
     names = table.names
-    from yterm_gen.simulate import is_motion_table
+    from yterm_gen.cueing_run import is_motion_table
 
     if is_motion_table(names):
         from yterm_gen.cueing_config import PARAM_FILE_OF, load_vestibular
-        from yterm_gen.simulate import (
+        from yterm_gen.cueing_run import (
             SimulationConfig,
             margins_for,
             prepare_motion,

@@ -1,0 +1,810 @@
+"""A cueing run, below the commands that need one (``ytgen simulate``, ``score``, ``compile``,
+``tune-cueing``): vehicle motion files, the algorithms run and checked against the platform's
+limits, their indicators and objective, and the summary document (schema in docs/simulate.md).
+The ``simulate`` command's own outputs (CSVs, the terminal table) are in
+:mod:`yterm_gen.simulate`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cueing.indicators import (
+    CLASSES,
+    ChannelScores,
+    channel_scores,
+    comparison_percent,
+    cue_cost_total,
+    objective,
+    organ_totals,
+)
+from cueing.motion import VehicleMotion, resample, transfer_to_head
+from cueing.mpc import MPCError, MPCParams, SolveStats, model_predictive_cueing
+from cueing.scaling import StrokeTargetError, scale_to_stroke
+from cueing.simulator import (
+    GRAVITY_W,
+    CueingRun,
+    SimulatorSetup,
+    pose_head_motion,
+    run_poses,
+    stroke_use,
+    stroke_use_series,
+)
+from cueing.ssc import sensor_state_controller
+from cueing.vestibular import CHANNELS, VestibularModel, margin_warnings, sensor_states
+from cueing.washout import washout
+from yterm_gen.card import CardProfile, default_card_path, load_card_profile
+from yterm_gen.compiler.gains import default_gains_path, load_gains
+from yterm_gen.cueing_config import PARAM_FILE_OF, load_params
+from yterm_gen.errors import InputError, LimitError
+from yterm_gen.parallel import TaskRunner
+from yterm_gen.platform import Platform
+from yterm_gen.servo.model import CardGains, drive_forces, torque_limit
+from yterm_gen.servo.platform_sim import ServoPlatform
+from yterm_gen.tables import check_time, json_ready, read_table
+
+FloatArray = NDArray[np.float64]
+
+RUNNERS = {"cwa": washout, "ssc": sensor_state_controller}
+ALGORITHM_NAMES = {"cwa": "classical washout", "ssc": "Sensor-State Controller (split loops)",
+                   "ssc-cascade": "Sensor-State Controller (cascade loops: closed on the servo axes)",
+                   "mpc": "predictive cueing (oracle prediction)",
+                   "mpc-causal": "predictive cueing (causal prediction: current motion held)"}
+ALGORITHMS = tuple(ALGORITHM_NAMES)
+MOTION_HEADERS = ["time (s)", "f_x (m/s^2)", "f_y (m/s^2)", "f_z (m/s^2)", "w_x (rad/s)", "w_y (rad/s)", "w_z (rad/s)"]
+
+#: Input sanity bounds: beyond these a vehicle motion file is a unit or sign mistake.
+MAX_SPECIFIC_FORCE_M_S2 = 50.0
+MAX_ANGULAR_RATE_RAD_S = 10.0
+
+
+def is_motion_table(names: list[str]) -> bool:
+    """Whether column names are those of a vehicle motion file."""
+    return all(n in names for n in ("f_x", "f_y", "f_z", "w_x", "w_y", "w_z"))
+
+
+def read_vehicle_motion(path: Path) -> VehicleMotion:
+    """Read a vehicle motion CSV (``time (s)``, ``f_x (m/s^2)``..., ``w_x (rad/s)``...).
+
+    Specific force may be in g and angular rate in deg/s when the headers say so. Times must
+    increase; the grid may be non-uniform (it is resampled later).
+
+    Parameters
+    ----------
+    path : Path
+        File to read.
+
+    Returns
+    -------
+    motion : VehicleMotion
+        Motion in SI units.
+    """
+    table = read_table(path)
+    t = table.column("time", "time")
+    check_time(table, t)
+    if t.size < 2:
+        raise InputError(f"{path}: a motion needs at least two samples")
+    f = np.column_stack([table.column(n, "specific_force") for n in ("f_x", "f_y", "f_z")])
+    w = np.column_stack([table.column(n, "angular_rate") for n in ("w_x", "w_y", "w_z")])
+    for arr, names, bound, unit in ((f, ("f_x", "f_y", "f_z"), MAX_SPECIFIC_FORCE_M_S2, "m/s^2"),
+                                    (w, ("w_x", "w_y", "w_z"), MAX_ANGULAR_RATE_RAD_S, "rad/s")):
+        bad = np.argwhere(np.abs(arr) > bound)
+        if bad.size:
+            i, j = (int(v) for v in bad[0])
+            raise InputError(f"{path}: line {table.line_of(i)}: column '{names[j]}' = {arr[i, j]:.6g} {unit} is "
+                             f"beyond {bound:g} {unit}; check the unit in its header")
+    if np.median(f[:, 2]) < 4.9:
+        raise InputError(f"{path}: column 'f_z' has a median of {np.median(f[:, 2]):.3g} m/s^2; specific force "
+                         "with z up reads about +9.81 at rest (was kinematic acceleration, or z down, given?)")
+    comments = " ".join(table.comments)
+    return VehicleMotion(t, f, w, path.stem, comments)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """How to run and score a comparison.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Cueing and evaluation rate.
+    model : VestibularModel
+        Vestibular model for the controllers and the scores.
+    margin_otolith, margin_canal : (3,) ndarray
+        Acceptable margins per axis in the model's unit (the MAG/VAR classes).
+    margin_source : str
+        ``"perception"`` (the model file's perception thresholds through the model, per axis) or
+        ``"thesis"`` (the model file's presets, the thesis's).
+    head_offset_m : (3,) ndarray
+        Head relative to the vehicle's reference point, vehicle axes [m].
+    rotation_centre_m : (3,) ndarray
+        Simulator rotation centre in the top-platform frame [m].
+    stroke_target : float or None
+        Scale each algorithm's translational gain to this peak stroke use.
+    alpha, beta : float
+        Weights of false cues in the MAG and VAR totals.
+    param_files : dict
+        Parameter file per algorithm (None for the bundled default).
+    platform_model : bool
+        Score every algorithm on the motion the simulated platform (servo axes, loads, direct
+        kinematics) makes of its commanded poses, instead of on the commanded motion.
+    card_path, gains_path : Path or None
+        Card profile and servo gains of the platform model (bundled defaults when None).
+    servo_path : Path or None
+        Servo file (``ytgen identify``) over the card profile (its gain scale); the platform it
+        also changes is loaded with it by the caller.
+    """
+
+    rate_hz: float
+    model: VestibularModel
+    margin_otolith: FloatArray
+    margin_canal: FloatArray
+    margin_source: str
+    head_offset_m: FloatArray
+    rotation_centre_m: FloatArray
+    stroke_target: float | None
+    alpha: float = 2.0
+    beta: float = 2.0
+    param_files: dict[str, Path | None] = field(default_factory=dict)
+    platform_model: bool = False
+    card_path: Path | None = None
+    gains_path: Path | None = None
+    servo_path: Path | None = None
+
+
+def config_profile(config: SimulationConfig) -> CardProfile:
+    """The configured card profile, with the servo file's gain scale."""
+    from yterm_gen.servo_file import apply_to_profile, read_servo_file
+
+    profile = load_card_profile(config.card_path or default_card_path())
+    return apply_to_profile(profile, read_servo_file(config.servo_path) if config.servo_path else None)
+
+
+@dataclass(frozen=True)
+class AlgorithmResult:
+    """One algorithm's run, poses and scores."""
+
+    name: str
+    run: CueingRun
+    poses: FloatArray
+    stroke_use: FloatArray
+    scores: dict[str, ChannelScores]
+    trans_scale: float
+    param_file: str
+    solver: dict[str, Any] | None = None
+    timings: dict[str, Any] | None = None  # wall-clock figures: never in the byte-identical outputs
+    stroke_series: FloatArray | None = None  # (n,) largest leg's stroke use per sample
+    description: str | None = None  # for a trajectory scored as given (ytgen score); else the algorithm's
+
+    @property
+    def title(self) -> str:
+        """What made the trajectory: the algorithm, or the file it was given in."""
+        return self.description or ALGORITHM_NAMES[self.name]
+
+    def stroke_over_time(self) -> dict[str, float]:
+        """Stroke use measured over time, not only at its peak: the mean of the largest leg's use,
+        and the time it spends above half the usable stroke."""
+        series = self.stroke_series if self.stroke_series is not None else np.zeros(1)
+        dt = float(np.median(np.diff(self.run.time_s))) if self.run.time_s.size > 1 else 0.0
+        return {"mean": float(series.mean()), "time_above_half_s": float(np.count_nonzero(series > 0.5) * dt),
+                "fraction_above_half": float(np.mean(series > 0.5))}
+
+
+#: ``--margins`` choices: perception thresholds (per axis, the default) and the thesis's presets;
+#: ``derived`` and ``preset`` are their former names.
+MARGIN_SOURCES = {"perception": "perception", "thesis": "thesis", "derived": "perception", "preset": "thesis"}
+
+
+def margins_for(model: VestibularModel, source: str) -> tuple[FloatArray, FloatArray]:
+    """Margins per axis: from the model file's perception thresholds through the model
+    (``perception``), or its preset margins (``thesis``, the same on every axis).
+
+    Parameters
+    ----------
+    model : VestibularModel
+        Model.
+    source : str
+        A key of :data:`MARGIN_SOURCES`.
+
+    Returns
+    -------
+    otolith, canal : (3,) ndarray
+        Margins in the model's unit, x, y, z.
+    """
+    if MARGIN_SOURCES[source] == "thesis":
+        return np.full(3, float(model.margin_otolith)), np.full(3, float(model.margin_canal))
+    oto, scc = model.derived_margins()
+    return np.asarray(oto, dtype=np.float64), np.asarray(scc, dtype=np.float64)
+
+
+def cue_thresholds(model: VestibularModel) -> FloatArray:
+    """The objective's unit per channel (oto x, y, z, scc x, y, z): the model file's perception
+    thresholds through the model's band gain, whatever the MAG/VAR margins are."""
+    oto, scc = model.derived_margins()
+    return np.concatenate([oto, scc]).astype(np.float64)
+
+
+def check_run_limits(result: CueingRun, poses: FloatArray, platform: Platform, algorithm: str) -> None:
+    """Refuse a run whose trajectory leaves any platform limit (no clipping, ever).
+
+    Parameters
+    ----------
+    result : CueingRun
+        The run.
+    poses : (n, 6) ndarray
+        Its poses.
+    platform : Platform
+        Limits.
+    algorithm : str
+        Name for the message.
+    """
+    from kinematics.limits import check_trajectory_blocks
+
+    report = check_trajectory_blocks(result.time_s, poses, platform.geometry, platform.actuator, platform.joints,
+                                     platform.moving_body("max"))
+    if not report.ok:
+        v = report.violations[0]
+        raise LimitError(f"{algorithm}: the trajectory leaves the platform's limits: {v.message()}; lower the "
+                         "algorithm's gains or use --stroke-use to scale them")
+
+
+def run_algorithm(name: str, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
+                  setup: SimulatorSetup, progress: Callable[[float], None] | None = None) -> AlgorithmResult:
+    """Run, optionally scale to the stroke target, check limits and score one algorithm.
+
+    Parameters
+    ----------
+    name : str
+        ``"cwa"`` or ``"ssc"``.
+    motion : VehicleMotion
+        Vehicle head motion on the uniform grid.
+    config : SimulationConfig
+        Settings.
+    platform : Platform
+        Platform and its limits.
+    setup : SimulatorSetup
+        Head and rotation centre.
+    progress : callable, optional
+        Called with the fraction done, as far as the algorithm tells it (the predictive one).
+
+    Returns
+    -------
+    result : AlgorithmResult
+        Run, poses, stroke use and scores.
+    """
+    family = PARAM_FILE_OF[name]
+    params, _ = load_params(family, config.param_files.get(family))
+    param_file = str(config.param_files.get(family) or f"data/cueing/{family}.toml")
+    if family == "mpc":
+        result = _run_mpc(name, params, motion, config, platform, setup, param_file, progress)
+    else:
+        runner = RUNNERS[family]
+        if config.stroke_target is not None:
+            # The cascade takes the split loops' gain for the target: scaling through the servo
+            # model would cost a platform simulation per trial for a difference of a few counts.
+            try:
+                params, run, _ = scale_to_stroke(runner, params, motion, setup, config.model, platform.geometry,
+                                                 config.stroke_target)
+            except StrokeTargetError as exc:
+                raise InputError(f"{name}: {exc}") from None
+        elif name != "ssc-cascade":
+            run = runner(motion, params, setup, config.model)
+        if name == "ssc-cascade":
+            run = sensor_state_controller(motion, params, setup, config.model, make_plant(platform, config))
+        poses = run_poses(run, setup)
+        check_run_limits(run, poses, platform, name)
+        result = AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config),
+                                 float(params.trans_scale), param_file,
+                                 stroke_series=stroke_use_series(poses, platform.geometry).max(axis=1))
+    if config.platform_model and result.run.actual_poses is None:
+        result = on_platform_model(result, config, platform, setup)
+    return result
+
+
+def drive_force_limit(platform: Platform, config: SimulationConfig) -> float:
+    """The leg force the drive delivers at the torque limit a compiled program sets [N].
+
+    The smaller of the two readings of the amplifier gain's unit (:func:`drive_forces` at
+    :func:`torque_limit`, the TL that ``ytgen compile`` writes): on the bundled platform 835 N
+    if the gain is in A/V, as the servo model reads it, against the actuator's 1 676 N rating. A
+    plan that used the rating saturated the drive on the platform model and left its path by
+    77 mm on the combined sequence.
+
+    Parameters
+    ----------
+    platform : Platform
+        Motor, screw, amplifier.
+    config : SimulationConfig
+        Card profile.
+
+    Returns
+    -------
+    force : float
+        Largest leg force [N].
+    """
+    tl, _ = torque_limit(platform, config_profile(config))
+    return float(min(drive_forces(platform, tl).values()))
+
+
+def make_plant(platform: Platform, config: SimulationConfig) -> ServoPlatform:
+    """The platform model: the servo axes with the configured card profile and gains.
+
+    Parameters
+    ----------
+    platform : Platform
+        The platform.
+    config : SimulationConfig
+        Rate, card profile and gains files.
+
+    Returns
+    -------
+    plant : ServoPlatform
+        Stepped at the cueing rate.
+    """
+    profile = config_profile(config)
+    gains = load_gains(config.gains_path or default_gains_path())
+    return ServoPlatform(platform, profile, CardGains(gains.kp, gains.kd, gains.ki), 1.0 / config.rate_hz)
+
+
+def on_platform_model(result: AlgorithmResult, config: SimulationConfig, platform: Platform,
+                      setup: SimulatorSetup) -> AlgorithmResult:
+    """Score a run on the motion the simulated platform actually makes of its commanded poses.
+
+    Parameters
+    ----------
+    result : AlgorithmResult
+        A run scored on its commanded motion.
+    config : SimulationConfig
+        Settings.
+    platform : Platform
+        The platform.
+    setup : SimulatorSetup
+        Head on the platform.
+
+    Returns
+    -------
+    result : AlgorithmResult
+        The same commanded motion with the actual head motion, sensor-states and scores.
+    """
+    actual = make_plant(platform, config).respond(result.poses)
+    f_h, w_h = pose_head_motion(result.run.time_s, actual, setup.head_m)
+    s_sim = sensor_states(config.model, f_h, w_h, 1.0 / config.rate_hz)
+    run = replace(result.run, head_specific_force=f_h, head_angular_rate=w_h, s_sim=s_sim, actual_poses=actual)
+    return replace(result, run=run, scores=_scores(run, config))
+
+
+def _scores(run: CueingRun, config: SimulationConfig) -> dict[str, ChannelScores]:
+    return score_channels(run.s_ref, run.s_sim, config)
+
+
+def score_channels(s_ref: FloatArray, s_sim: FloatArray, config: SimulationConfig) -> dict[str, ChannelScores]:
+    """The indicators of every channel (docs/cueing.md), with the configured margins."""
+    dt = 1.0 / config.rate_hz
+    scores = {}
+    margins = np.concatenate([config.margin_otolith, config.margin_canal])
+    for k, ch in enumerate(CHANNELS):
+        scores[ch] = channel_scores(s_ref[:, k], s_sim[:, k], dt, float(margins[k]))
+    return scores
+
+
+def still_states(run: CueingRun, config: SimulationConfig) -> FloatArray:
+    """The sensor-states of a passenger on a platform that does not move (gravity only)."""
+    return still_states_of(run.time_s.size, config)
+
+
+def still_totals(run: CueingRun, config: SimulationConfig) -> dict[str, dict[str, float]]:
+    """The MAG/VAR organ totals of a platform standing still on the run's motion (every vehicle
+    cue missing), for the thesis's indicators beside the objective."""
+    return organ_totals(score_channels(run.s_ref, still_states(run, config), config), config.alpha, config.beta)
+
+
+#: The information-free cueings the objective's baseline is the best of: standing still, and a
+#: tilt in roll and pitch ramped in (smoothstep) over one of these times from the motion's start
+#: and held, of at most BASELINE_TILT_MAX_RAD on either axis. Between two neighbouring ramps the
+#: best held tilt's cost changes by less than 1e-3 of it on the bundled motions (measured: at most
+#: 2e-5 for a 3 s ramp when the grid was 1, 2, 4 s).
+BASELINE_RAMPS_S = (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0)
+BASELINE_TILT_MAX_RAD = float(np.radians(10.0))
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """The best cueing that knows nothing of the vehicle's time course on a motion.
+
+    Attributes
+    ----------
+    cost : float
+        Its cue cost, all channels [threshold x s]: the objective's divisor.
+    still_cost : float
+        The cost of standing still.
+    roll_rad, pitch_rad, ramp_s : float
+        The held tilt and its ramp (zero tilt: standing still is the best).
+    floor : float
+        Divisor when the vehicle has no cue at all: every channel at its threshold throughout.
+    """
+
+    cost: float
+    still_cost: float
+    roll_rad: float
+    pitch_rad: float
+    ramp_s: float
+    floor: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        kind = "still" if self.roll_rad == 0.0 and self.pitch_rad == 0.0 else "constant tilt"
+        return {"kind": kind, "cost": self.cost, "still_cost": self.still_cost,
+                "roll_deg": float(np.degrees(self.roll_rad)), "pitch_deg": float(np.degrees(self.pitch_rad)),
+                "ramp_s": self.ramp_s}
+
+
+def held_tilt_states(time_s: FloatArray, roll_rad: float, pitch_rad: float, ramp_s: float,
+                     model: VestibularModel) -> FloatArray:
+    """Sensor-states of a head tilted by ``roll_rad``, ``pitch_rad`` (ramped in by a smoothstep
+    over ``ramp_s`` from the first sample, then held), turning about itself."""
+    from cueing.simulator import head_motion
+
+    t = np.asarray(time_s, dtype=np.float64)
+    x = np.clip((t - t[0]) / ramp_s, 0.0, 1.0)
+    shape = x * x * (3.0 - 2.0 * x)
+    att = np.zeros((t.size, 3))
+    att[:, 0], att[:, 1] = roll_rad * shape, pitch_rad * shape
+    f, w = head_motion(t, att, np.zeros((t.size, 3)), np.zeros(3))
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.01
+    return sensor_states(model, f, w, dt)
+
+
+def _golden(f: Callable[[float], float], lo: float, hi: float, tol: float) -> tuple[float, float]:
+    """Minimum of a convex function on [lo, hi] by golden-section search: (argument, value)."""
+    r = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = f(c), f(d)
+    while b - a > tol:
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - r * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + r * (b - a)
+            fd = f(d)
+    x = 0.5 * (a + b)
+    return x, f(x)
+
+
+def _coordinate_search(f: Callable[[FloatArray], float], x0: FloatArray, half: float, tol: float,
+                       rounds: int) -> tuple[FloatArray, float]:
+    """A convex function of roll and pitch minimised one axis at a time, within ``x0 +- half``
+    (clipped to the tilt bound), ``rounds`` times over."""
+    x = np.array(x0, dtype=np.float64)
+    lim = BASELINE_TILT_MAX_RAD
+    value = f(x)
+    for _ in range(rounds):
+        for i in range(2):
+            def along(v: float, i: int = i) -> float:
+                y = x.copy()
+                y[i] = v
+                return f(y)
+
+            v, fv = _golden(along, max(-lim, x[i] - half), min(lim, x[i] + half), tol)
+            if fv <= value:
+                x[i], value = v, fv
+    return x, value
+
+
+def information_free_baseline(s_ref: FloatArray, time_s: FloatArray, config: SimulationConfig) -> Baseline:
+    """The objective's divisor: the cue cost of the best of standing still and the held tilts of
+    :data:`BASELINE_RAMPS_S` (roll and pitch searched within :data:`BASELINE_TILT_MAX_RAD`).
+
+    The cost is convex in the response and the response nearly linear in the tilt: each ramp's
+    best tilt is found on the linearised responses (exact to 0.5 % of the angle at 10 degrees),
+    axis by axis by golden-section search; the best three ramps' are then refined on the exact
+    responses within a degree. Measured: 0.5 s for a 32 s motion at 100 Hz.
+    """
+    m = cue_thresholds(config.model)
+    dt = 1.0 / config.rate_hz
+    n = s_ref.shape[0]
+    still = still_states_of(n, config)
+    still_cost = float(cue_cost_total(s_ref, still, m, dt).sum())
+    floor = float(m.size * (time_s[-1] - time_s[0])) if n > 1 else float(m.size * dt)
+    one = float(np.radians(1.0))
+    found = []
+    for ramp in BASELINE_RAMPS_S:
+        h_r = (held_tilt_states(time_s, one, 0.0, ramp, config.model) - still) / one
+        h_p = (held_tilt_states(time_s, 0.0, one, ramp, config.model) - still) / one
+
+        def linear(a: FloatArray, h_r: FloatArray = h_r, h_p: FloatArray = h_p) -> float:
+            return float(cue_cost_total(s_ref, still + a[0] * h_r + a[1] * h_p, m, dt).sum())
+
+        x, value = _coordinate_search(linear, np.zeros(2), BASELINE_TILT_MAX_RAD, 2e-5, 3)
+        found.append((value, ramp, x))
+    best = (still_cost, 0.0, np.zeros(2))
+    for _, ramp, x in sorted(found, key=lambda f: f[0])[:3]:
+        def exact(a: FloatArray, ramp: float = ramp) -> float:
+            return float(cue_cost_total(s_ref, held_tilt_states(time_s, a[0], a[1], ramp, config.model), m,
+                                        dt).sum())
+
+        x, cost = _coordinate_search(exact, x, float(np.radians(1.0)), 1e-6, 2)
+        if cost < best[0]:
+            best = (cost, ramp, x)
+    cost, ramp, x = best
+    if cost >= still_cost:
+        return Baseline(still_cost, still_cost, 0.0, 0.0, 0.0, floor)
+    return Baseline(cost, still_cost, float(x[0]), float(x[1]), ramp, floor)
+
+
+def still_states_of(n: int, config: SimulationConfig) -> FloatArray:
+    """The sensor-states of a passenger on a platform that does not move, ``n`` samples."""
+    f = np.tile(-GRAVITY_W, (n, 1))
+    return sensor_states(config.model, f, np.zeros((n, 3)), 1.0 / config.rate_hz)
+
+
+def cue_cost_of(res: AlgorithmResult, config: SimulationConfig) -> float:
+    """A run's cue cost, all channels [threshold x s]."""
+    return float(cue_cost_total(res.run.s_ref, res.run.s_sim, cue_thresholds(config.model), 1.0 / config.rate_hz).sum())
+
+
+def objective_of(res: AlgorithmResult, config: SimulationConfig, baseline: Baseline | None = None) -> float:
+    """The ranking number of one run (:func:`cueing.indicators.objective`): its cue cost against
+    the best information-free cueing on the same motion (:func:`information_free_baseline`,
+    computed when not given); 1 = as good as that."""
+    if baseline is None:
+        baseline = information_free_baseline(res.run.s_ref, res.run.time_s, config)
+    return objective(cue_cost_of(res, config), baseline.cost, baseline.floor)
+
+
+def _run_mpc(name: str, params: MPCParams, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
+             setup: SimulatorSetup, param_file: str,
+             progress: Callable[[float], None] | None = None) -> AlgorithmResult:
+    """The predictive cueing: the stroke target is its stroke budget, not a gain to scale."""
+    if config.stroke_target is not None:
+        params = params.with_stroke_use(config.stroke_target)
+    prediction = "causal" if name == "mpc-causal" else "oracle"
+    try:
+        run, stats = model_predictive_cueing(motion, params, setup, config.model, platform.geometry,
+                                             platform.actuator, platform.moving_body("max"), prediction=prediction,
+                                             force_limit_n=drive_force_limit(platform, config), progress=progress)
+    except MPCError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    poses = run_poses(run, setup)
+    check_run_limits(run, poses, platform, name)
+    solver, timings = _solver_doc(stats, motion)
+    return AlgorithmResult(name, run, poses, stroke_use(poses, platform.geometry), _scores(run, config), 1.0,
+                           param_file, solver, timings, stroke_use_series(poses, platform.geometry).max(axis=1))
+
+
+#: Solver statistics measured in wall-clock time: they go to timings.json, never into summary.json
+#: or the report, which are byte-identical for the same input.
+TIMING_KEYS = ("solve_time_mean_s", "solve_time_max_s", "total_time_s")
+
+
+def _solver_doc(stats: SolveStats, motion: VehicleMotion) -> tuple[dict[str, Any], dict[str, Any]]:
+    everything = stats.as_dict()
+    doc: dict[str, Any] = {"name": "daqp", **{k: v for k, v in everything.items() if k not in TIMING_KEYS}}
+    timings: dict[str, Any] = {k: everything[k] for k in TIMING_KEYS}
+    timings["real_time_factor"] = motion.duration_s / stats.total_time_s if stats.total_time_s > 0 else None
+    return doc, timings
+
+
+def timings_doc(results: list[AlgorithmResult]) -> dict[str, Any] | None:
+    """Wall-clock figures of the algorithms that have them (``timings.json``), or None."""
+    algos = {r.name: r.timings for r in results if r.timings}
+    return {"schema": "ytgen-timings/1", "algorithms": algos} if algos else None
+
+
+def prepare_motion(motion: VehicleMotion, config: SimulationConfig) -> VehicleMotion:
+    """Vehicle motion at the head, resampled to the cueing rate.
+
+    Parameters
+    ----------
+    motion : VehicleMotion
+        Motion at the vehicle's reference point.
+    config : SimulationConfig
+        Rate and head offset.
+
+    Returns
+    -------
+    motion : VehicleMotion
+        Uniform head motion.
+    """
+    return resample(transfer_to_head(motion, config.head_offset_m), 1.0 / config.rate_hz)
+
+
+def algorithm_task(task: tuple[str, VehicleMotion, SimulationConfig, Platform, SimulatorSetup]) -> AlgorithmResult:
+    """:func:`run_algorithm` on one tuple of its arguments (a task a TaskRunner sends)."""
+    return run_algorithm(*task)
+
+
+def simulate(motion: VehicleMotion, algorithms: list[str], config: SimulationConfig,
+             platform: Platform, progress: Callable[[str, float], None] | None = None,
+             runner: TaskRunner | None = None) -> list[AlgorithmResult]:
+    """Run every requested algorithm on a motion.
+
+    Parameters
+    ----------
+    motion : VehicleMotion
+        Motion at the vehicle's reference point.
+    algorithms : list of str
+        Algorithm names, in the order to report them (the first is the comparison baseline).
+    config : SimulationConfig
+        Settings.
+    platform : Platform
+        Platform and limits.
+    progress : callable, optional
+        Called as ``progress(algorithm, fraction)``; with 1.0 when an algorithm is done.
+    runner : TaskRunner, optional
+        Runs the algorithms side by side (the results are the same); progress is then told
+        only when they are all done.
+
+    Returns
+    -------
+    results : list of AlgorithmResult
+        One per algorithm.
+    """
+    head = prepare_motion(motion, config)
+    setup = SimulatorSetup(platform.geometry.home_pose, platform.head_m, config.rotation_centre_m)
+    if runner is not None and runner.parallel(len(algorithms)):
+        results = runner.map(algorithm_task, [(a, head, config, platform, setup) for a in algorithms])
+        for a in algorithms:
+            if progress is not None:
+                progress(a, 1.0)
+        return results
+    results = []
+    for a in algorithms:
+        if progress is not None:
+            progress(a, 0.0)
+        step = (lambda f, a=a: progress(a, min(f, 0.999))) if progress is not None else None
+        results.append(run_algorithm(a, head, config, platform, setup, step))
+        if progress is not None:
+            progress(a, 1.0)
+    return results
+
+
+def cross_model(results: list[AlgorithmResult], motion: VehicleMotion, config: SimulationConfig,
+                model: VestibularModel, margin_source: str) -> dict[str, Any]:
+    """Score every run again with another vestibular model (cross-model evaluation).
+
+    The vehicle's and each simulator's head motion are unchanged; only the organ models and their
+    margins are the other model's. An algorithm designed or tuned on one model should not win on
+    that model alone.
+
+    Parameters
+    ----------
+    results : list of AlgorithmResult
+        Runs scored with ``config.model``.
+    motion : VehicleMotion
+        Motion at the vehicle's reference point (as given to :func:`simulate`).
+    config : SimulationConfig
+        Settings of the runs.
+    model : VestibularModel
+        The other model.
+    margin_source : str
+        ``preset`` or ``derived`` margins of the other model.
+
+    Returns
+    -------
+    doc : dict
+        ``margins`` and, per algorithm, the indicators in the layout of ``algorithms.*.indicators``.
+    """
+    head = prepare_motion(motion, config)
+    dt = 1.0 / config.rate_hz
+    mo, mc = margins_for(model, margin_source)
+    s_ref = sensor_states(model, head.specific_force, head.angular_rate, dt)
+    other = replace(config, model=model, margin_otolith=mo, margin_canal=mc, margin_source=margin_source)
+    algos = {}
+    for res in results:
+        s_sim = sensor_states(model, res.run.head_specific_force, res.run.head_angular_rate, dt)
+        scores = score_channels(s_ref, s_sim, other)
+        rows: dict[str, Any] = {"otolith": {}, "canal": {}}
+        for ch, sc in scores.items():
+            rows["otolith" if ch.startswith("oto") else "canal"][ch[-1]] = sc.as_dict()
+        run = replace(res.run, s_ref=s_ref, s_sim=s_sim)
+        rows["totals"] = organ_totals(scores, config.alpha, config.beta)
+        rows["objective"] = objective_of(replace(res, run=run, scores=scores), other)
+        algos[res.name] = rows
+    return {"margins": {"otolith": mo, "canal": mc, "source": margin_source}, "output_unit": model.output_unit,
+            "algorithms": algos}
+
+
+def _axis_rows(res: AlgorithmResult) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {"otolith": {}, "canal": {}}
+    for ch, sc in res.scores.items():
+        organ = "otolith" if ch.startswith("oto") else "canal"
+        out[organ][ch[-1]] = sc.as_dict()
+    return out
+
+
+def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: Path | None,
+            config: SimulationConfig) -> dict[str, Any]:
+    """The summary.json document (schema ``ytgen-simulate/1``, docs/simulate.md).
+
+    Parameters
+    ----------
+    results : list of AlgorithmResult
+        Runs, the first being the baseline.
+    motion : VehicleMotion
+        The input motion.
+    motion_path : Path or None
+        Its file.
+    config : SimulationConfig
+        Settings.
+
+    Returns
+    -------
+    doc : dict
+        JSON-ready summary.
+    """
+    algos: dict[str, Any] = {}
+    # The vehicle's reference is every run's: one baseline for them all.
+    baseline = information_free_baseline(results[0].run.s_ref, results[0].run.time_s, config)
+    for res in results:
+        totals = organ_totals(res.scores, config.alpha, config.beta)
+        tilt_rate = np.abs(np.diff(res.run.tilt_rad, axis=0)).max() / (1.0 / config.rate_hz)
+        # The whole rotation the head feels (tilt and rotational channels): the platform's rate.
+        rotation_rate = float(np.linalg.norm(res.run.head_angular_rate, axis=1).max())
+        algos[res.name] = {
+            "description": res.title,
+            "parameter_file": res.param_file,
+            "parameters": res.run.parameters,
+            "trans_scale": res.trans_scale,
+            "solver": res.solver,
+            "tracking": None if res.run.actual_poses is None else {
+                "peak_pose_error_m": float(np.abs(res.run.actual_poses[:, :3] - res.poses[:, :3]).max()),
+                "peak_attitude_error_rad": float(np.abs(res.run.actual_poses[:, 3:] - res.poses[:, 3:]).max()),
+            },
+            "stroke_use": res.stroke_use.tolist(),
+            "peak_stroke_use": float(res.stroke_use.max()),
+            "stroke_use_over_time": res.stroke_over_time(),
+            "peak_tilt_rate_deg_s": float(np.degrees(tilt_rate)),
+            "peak_rotation_rate_deg_s": float(np.degrees(rotation_rate)),
+            "indicators": _axis_rows(res),
+            "totals": totals,
+            "objective": objective_of(res, config, baseline),
+            "cue_cost": cue_cost_of(res, config),
+        }
+    base = results[0]
+    rows = []
+    for res in results[1:]:
+        for ch in CHANNELS:
+            b, c = base.scores[ch], res.scores[ch]
+            rows.append({
+                "baseline": base.name, "algorithm": res.name,
+                "sensor": "otolith" if ch.startswith("oto") else "canal", "axis": ch[-1],
+                **{f"{ind}_{cls}_pct": comparison_percent(getattr(b, ind)[cls], getattr(c, ind)[cls])
+                   for ind in ("mag", "var") for cls in CLASSES},
+            })
+    ranking = [{"baseline": base.name, "algorithm": res.name,
+                "objective_pct": comparison_percent(algos[base.name]["objective"], algos[res.name]["objective"])}
+               for res in results[1:]]
+    digest = hashlib.sha256(motion_path.read_bytes()).hexdigest() if motion_path is not None else None
+    return json_ready({
+        "schema": "ytgen-simulate/1",
+        "motion": {"name": motion.name, "file": str(motion_path) if motion_path else None, "sha256": digest,
+                   "duration_s": motion.duration_s, "samples": int(motion.time_s.size)},
+        "rate_hz": config.rate_hz,
+        "vestibular_model": config.model.name,
+        "output_unit": config.model.output_unit,
+        "margins": {"otolith": config.margin_otolith, "canal": config.margin_canal,
+                    "source": MARGIN_SOURCES[config.margin_source]},
+        "objective_unit": {"otolith": cue_thresholds(config.model)[:3], "canal": cue_thresholds(config.model)[3:]},
+        "objective_baseline": baseline.as_dict(),
+        "margin_warnings": margin_warnings(config.model, config.margin_otolith, config.margin_canal),
+        "weights": {"alpha": config.alpha, "beta": config.beta},
+        "stroke_target": config.stroke_target,
+        "platform_model": config.platform_model,
+        "head_offset_m": np.asarray(config.head_offset_m).tolist(),
+        "rotation_centre_m": np.asarray(config.rotation_centre_m).tolist(),
+        "algorithms": algos,
+        "comparison": rows,
+        "objective_comparison": ranking,
+    })
+
+
