@@ -26,6 +26,7 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 
 from cueing.indicators import channel_scores, comparison_percent
 from yterm_gen import api
+from yterm_gen.resources import data_path
 
 # The thesis's Table 3.1, (W - S) / W [%]: motion, axis, MAG false, MAG scaled, VAR false, VAR scaled.
 TABLE_3_1 = {
@@ -64,6 +65,11 @@ def fmt(v: float | None) -> str:
     return "n/a" if v is None or math.isnan(v) else f"{v:+.2f}"
 
 
+#: The washout of the thesis's tables: the classical one of common open implementations, as bundled
+#: before the retune of 2026-12-18 (the retuned washout is another algorithm's tuning).
+CLASSIC = {"cwa": data_path("cueing", "cwa-classic.toml")}
+
+
 def main() -> None:
     config = api.simulation_config(margins="thesis")  # the thesis's tables: its preset margins
     margin = float(config.margin_otolith[0])
@@ -79,13 +85,13 @@ def main() -> None:
                     f"{'n/a' if ok is None else 'yes' if ok else 'no'} |")
 
     for motion in ("tm1", "tm2", "combined"):
-        sim = api.simulate(motion, ["cwa", "ssc"])
+        sim = api.simulate(motion, ["cwa", "ssc"], cueing_params=CLASSIC)
         w, s = thesis_scores(sim, "cwa", margin), thesis_scores(sim, "ssc", margin)
         for axis in "xyz":
             for (ind, cls), th in zip(CELLS, TABLE_3_1[(motion, axis)], strict=True):
                 ours = comparison_percent(getattr(w[axis], ind)[cls], getattr(s[axis], ind)[cls])
                 cell("3.1", motion, axis, f"{ind.upper()} {cls} (W-S)/W", th, ours)
-    sim = api.simulate("combined", ["cwa", "ssc", "ssc-cascade"], platform_model=True)
+    sim = api.simulate("combined", ["cwa", "ssc", "ssc-cascade"], platform_model=True, cueing_params=CLASSIC)
     scores = {a: thesis_scores(sim, a, margin) for a in ("cwa", "ssc", "ssc-cascade")}
     for (ind, cls), values in TABLE_3_2.items():
         for k, axis in enumerate("xyz"):

@@ -381,7 +381,8 @@ def indicator_rows(scores: dict[str, ChannelScores]) -> list[dict[str, Any]]:
     """Table 3.3-style rows: per organ axis, MAG and VAR of every class (docs/cueing.md)."""
     return [{"sensor": "otolith" if ch.startswith("oto") else "canal", "axis": ch[-1],
              **{f"mag_{c}": sc.mag[c] for c in CLASSES}, **{f"var_{c}": sc.var[c] for c in CLASSES},
-             "correlation": sc.correlation, "delay_s": sc.delay_s, "delay_at_bound": sc.delay_at_bound}
+             "correlation": sc.correlation, "delay_s": sc.delay_s, "delay_at_bound": sc.delay_at_bound,
+             "peak_correlation": sc.peak_correlation}
             for ch, sc in scores.items()]
 
 
