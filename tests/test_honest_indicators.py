@@ -181,6 +181,9 @@ def test_no_cueing_without_information_about_the_vehicle_scores_below_1(motion: 
     assert min(j["held"].values()) >= 1.0 - SEARCH_PRECISION, (motion, j["held"])
     assert min(j["other held"].values()) >= 1.0 - 1e-3, (motion, j["other held"])  # ramps' spacing, lever
     assert min(j["noise"].values()) >= 1.0, (motion, j["noise"])
+    # The translational channel alone, its onset cue and its washout's return, is no better than
+    # a held tilt anywhere (1.0003 at the closest, the SSC's on the lateral sines).
+    assert min(v for k, v in j["partial"].items() if "translation-only" in k) >= 1.0, (motion, j["partial"])
     good = {name for kind in ("bundled", "partial") for name, v in j[kind].items() if v < 1.0}
     assert all(j["reversed"][name] >= 1.0 for name in good), (motion, {n: j["reversed"][n] for n in good})
 
