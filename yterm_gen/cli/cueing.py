@@ -1,9 +1,10 @@
-"""``ytgen motion``, ``ytgen simulate`` and ``ytgen tune-cueing``: vehicle motions and cueing studies."""
+"""``ytgen motion``, ``simulate``, ``score`` and ``tune-cueing``: vehicle motions and cueing studies."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -68,6 +69,19 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
     click.echo(f"{m.name}: {m.time_s.size} samples, {m.duration_s:.2f} s -> {output}")
 
 
+#: ``--margins`` of simulate and score (derived and preset: the former names).
+MARGINS = click.Choice(["perception", "thesis", "derived", "preset"])
+
+
+def _output_platform_model(func: Any) -> Any:
+    """-o (output folder), --platform and --model, as simulate and score take them."""
+    func = click.option("--model", default="afferent-ym", show_default=True,
+                        help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")(func)
+    func = _platform_option(func)
+    return click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
+                        help="Output folder.")(func)
+
+
 @main.command()
 @click.argument("motion_file", metavar="MOTION", type=MOTION)
 @click.option("-a", "--algorithm", "algorithms", type=click.Choice(list(CUEING_ALGORITHMS)), multiple=True,
@@ -75,13 +89,8 @@ def motion_generate(name: str, output: Path, rate: float, duration: float | None
                    "washout), ssc (Sensor-State Controller, split loops), ssc-cascade (its loop closed on "
                    "the simulated servo axes), mpc (predictive, oracle), mpc-causal (predictive, current "
                    "motion held). Default: cwa, ssc.")
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Output folder.")
-@_platform_option
-@click.option("--model", default="afferent-ym", show_default=True,
-              help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")
-@click.option("--margins", type=click.Choice(["perception", "thesis", "derived", "preset"]), default="perception",
-              show_default=True,
+@_output_platform_model
+@click.option("--margins", type=MARGINS, default="perception", show_default=True,
               help="Margins of the MAG/VAR classes: the model file's perception thresholds through the model, per "
                    "organ and axis, or the thesis's presets (0.9 and 4.001 spikes/s, to reproduce its tables); "
                    "derived and preset are their former names. The objective J is in perception thresholds "
@@ -160,13 +169,9 @@ def simulate(motion_file: Path, algorithms: tuple[str, ...], output: Path, platf
 @click.argument("motion_file", metavar="MOTION", type=MOTION)
 @click.argument("pose_files", metavar="POSES...", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Output folder.")
-@_platform_option
-@click.option("--model", default="afferent-ym", show_default=True,
-              help="Vestibular model: a bundled name (data/vestibular) or a TOML file.")
-@click.option("--margins", type=click.Choice(["perception", "thesis", "derived", "preset"]), default="perception",
-              show_default=True, help="Margins of the MAG/VAR classes, as for ytgen simulate.")
+@_output_platform_model
+@click.option("--margins", type=MARGINS, default="perception", show_default=True,
+              help="Margins of the MAG/VAR classes, as for ytgen simulate.")
 @click.option("--rate", type=click.FloatRange(10.0, 2000.0), default=100.0, show_default=True,
               help="Evaluation rate [Hz].")
 @click.option("--head-offset", default="0,0,0", callback=_vector3, show_default=True,
