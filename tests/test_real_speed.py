@@ -82,7 +82,10 @@ def test_identification_of_two_legs_in_a_row_at_real_speed(tmp_path: Path) -> No
     build, runs = tmp_path / "build", tmp_path / "runs"
     _ok("compile", "--homing", "-o", str(build))
     _ok("compile", "--identify", "--legs", "1,2", "-o", str(build))
-    emu = Emulator("--tcp", "127.0.0.1:0")
+    # As tests/test_identify.py: no passenger, and the legs' loads the identification's regression
+    # models (the weight). Under the dynamic load with a passenger the delay does not settle (its
+    # best fit runs to the search's cap and is refused; it used to be reported at 3, the old bound).
+    emu = Emulator("--tcp", "127.0.0.1:0", "--load", "static", "--passenger", "none")
     try:
         assert emu.port.startswith("socket://127.0.0.1:")
         _ok("upload", str(build / "home.dmc"), "--port", emu.port)
