@@ -507,7 +507,7 @@ def information_free_baseline(s_ref: FloatArray, time_s: FloatArray, config: Sim
     The cost is convex in the response and the response nearly linear in the tilt: each ramp's
     best tilt is found on the linearised responses (exact to 0.5 % of the angle at 10 degrees),
     axis by axis by golden-section search; the best three ramps' are then refined on the exact
-    responses within a degree. Measured: 0.5 s for a 32 s motion at 100 Hz.
+    responses within a degree, where they beat standing still. Measured: 0.3 s for a 32 s motion at 100 Hz.
     """
     m = cue_thresholds(config.model)
     dt = 1.0 / config.rate_hz
@@ -524,10 +524,12 @@ def information_free_baseline(s_ref: FloatArray, time_s: FloatArray, config: Sim
         def linear(a: FloatArray, h_r: FloatArray = h_r, h_p: FloatArray = h_p) -> float:
             return float(cue_cost_total(s_ref, still + a[0] * h_r + a[1] * h_p, m, dt).sum())
 
-        x, value = _coordinate_search(linear, np.zeros(2), BASELINE_TILT_MAX_RAD, 2e-5, 3)
+        x, value = _coordinate_search(linear, np.zeros(2), BASELINE_TILT_MAX_RAD, 5e-5, 2)
         found.append((value, ramp, x))
     best = (still_cost, 0.0, np.zeros(2))
-    for _, ramp, x in sorted(found, key=lambda f: f[0])[:3]:
+    # Only ramps whose linearised best beats standing still are refined (on most motions none
+    # does: the exact search is then skipped, measured 0.6 s of 0.7 s on the combined sequence).
+    for _, ramp, x in sorted((f for f in found if f[0] < still_cost), key=lambda f: f[0])[:3]:
         def exact(a: FloatArray, ramp: float = ramp) -> float:
             return float(cue_cost_total(s_ref, held_tilt_states(time_s, a[0], a[1], ramp, config.model), m,
                                         dt).sum())
