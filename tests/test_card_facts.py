@@ -90,6 +90,7 @@ def test_contour_exit_and_return_whatever_the_motion_flags_say(sinking, facts) -
     assert not model.cw_msb and not model.cw_drop  # CW 2,0 restored
 
 
+@pytest.mark.slow
 def test_contour_plays_at_the_true_sample_period_within_the_limits() -> None:
     model, _c, res = run_on_emulator("combined.csv")
     m = res.manifest

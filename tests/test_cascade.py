@@ -48,6 +48,7 @@ def test_platform_model_needs_a_cueing_period_of_a_servo_period_or_more(platform
         ServoPlatform(platform, PROFILE, CardGains(12.9, 290.0), 0.0005)
 
 
+@pytest.mark.slow
 def test_cascade_closes_the_loop_on_the_platform_it_is_given(platform: Platform) -> None:
     setup = SimulatorSetup(platform.geometry.home_pose, platform.head_m, np.zeros(3))
     params, _ = load_params("ssc")
@@ -67,6 +68,7 @@ def test_cascade_closes_the_loop_on_the_platform_it_is_given(platform: Platform)
     assert np.abs(stiff.s_sim - split.s_sim).max() > 0.0
 
 
+@pytest.mark.slow
 def test_simulate_cascade_and_platform_model(tmp_path: Path) -> None:
     out = tmp_path / "s"
     result = CliRunner().invoke(main, ["simulate", str(data_path("motions", "tm1.csv")), "-a", "cwa", "-a", "ssc",
@@ -91,6 +93,7 @@ def test_simulate_cascade_and_platform_model(tmp_path: Path) -> None:
     assert a != b and abs(a - b) < 0.1 * a
 
 
+@pytest.mark.slow
 def test_predictive_plans_stay_within_what_the_drive_delivers(tmp_path: Path, platform: Platform) -> None:
     # The actuator's peak force rating is above what the DAC's full range gives through the
     # amplifier (as the servo model reads it): a plan that used the rating saturated the drive and

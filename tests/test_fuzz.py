@@ -156,6 +156,7 @@ def test_the_checker_catches_what_it_must(tmp_path: Path) -> None:
     assert cd and any("fault stop" in p for p in rebuild(slow, LIMITS).problems)
 
 
+@pytest.mark.slow
 def test_a_sample_of_fuzzed_programs_runs_on_the_emulated_card(tmp_path: Path) -> None:
     from helpers import run_on_emulator
 

@@ -121,6 +121,7 @@ def test_identify_decides_the_other_unit_and_no_dry_friction(tmp_path: Path) -> 
     assert abs(f.coulomb_friction) < 0.003 and f.delay_s == 0.0
 
 
+@pytest.mark.slow
 def test_cli_identify_writes_a_servo_file_that_compile_and_tune_use(hidden_a: tuple[list[Path], Path],
                                                                      tmp_path: Path) -> None:
     folders, _ = hidden_a

@@ -173,6 +173,7 @@ def test_derived_margins_and_another_model(tmp_path: Path) -> None:
     assert code == 1 and "no such vestibular model" in text
 
 
+@pytest.mark.slow
 def test_cross_model_evaluation(tmp_path: Path) -> None:
     motion = str(data_path("motions", "tm1.csv"))
     code, text = run("simulate", motion, "-o", str(tmp_path / "o"), "--eval-model", "afferent-ym",
@@ -197,6 +198,7 @@ def test_cross_model_evaluation(tmp_path: Path) -> None:
     assert code == 1 and "no such vestibular model" in text and not (tmp_path / "p").exists()
 
 
+@pytest.mark.slow
 def test_tune_cueing_writes_a_loadable_file_never_worse_on_training(tmp_path: Path) -> None:
     from yterm_gen.cueing_config import load_params
 

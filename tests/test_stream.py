@@ -135,6 +135,7 @@ def test_compile_stream_and_check_as_a_user_runs_them(tmp_path: Path) -> None:
     assert "contour feed" in man["logging"]["reason"]
 
 
+@pytest.mark.slow
 def test_auto_streams_what_does_not_fit_inline_and_inline_refuses_at_once(tmp_path: Path) -> None:
     motion = tmp_path / "drive.csv"
     assert _process("motion", "generate", "long-drive", "--duration", "1800", "-o", str(motion))[0] == 0
@@ -462,6 +463,7 @@ def test_an_emulator_faster_than_the_card_is_fed_in_its_own_time(tmp_path: Path)
     assert "WATCHDOG" not in told
 
 
+@pytest.mark.slow
 def test_a_streamed_contour_meets_its_tolerance_or_is_refused(tmp_path: Path) -> None:
     """With no options a long motion streams within the streamed default (0.25 mm of leg); a
     --tolerance the line cannot meet is refused with what would meet it, and nothing is written."""
