@@ -32,6 +32,7 @@ from cueing.simulator import (
     GRAVITY_W,
     CueingRun,
     SimulatorSetup,
+    head_motion,
     pose_head_motion,
     run_poses,
     stroke_use,
@@ -449,8 +450,6 @@ def held_tilt_states(time_s: FloatArray, roll_rad: float, pitch_rad: float, ramp
                      model: VestibularModel) -> FloatArray:
     """Sensor-states of a head tilted by ``roll_rad``, ``pitch_rad`` (ramped in by a smoothstep
     over ``ramp_s`` from the first sample, then held), turning about itself."""
-    from cueing.simulator import head_motion
-
     t = np.asarray(time_s, dtype=np.float64)
     x = np.clip((t - t[0]) / ramp_s, 0.0, 1.0)
     shape = x * x * (3.0 - 2.0 * x)
@@ -507,7 +506,8 @@ def information_free_baseline(s_ref: FloatArray, time_s: FloatArray, config: Sim
     The cost is convex in the response and the response nearly linear in the tilt: each ramp's
     best tilt is found on the linearised responses (exact to 0.5 % of the angle at 10 degrees),
     axis by axis by golden-section search; the best three ramps' are then refined on the exact
-    responses within a degree, where they beat standing still. Measured: 0.3 s for a 32 s motion at 100 Hz.
+    responses within a degree, where they beat standing still. Measured: 0.3 s for a 32 s motion
+    at 100 Hz.
     """
     m = cue_thresholds(config.model)
     dt = 1.0 / config.rate_hz
@@ -701,6 +701,7 @@ def cross_model(results: list[AlgorithmResult], motion: VehicleMotion, config: S
     mo, mc = margins_for(model, margin_source)
     s_ref = sensor_states(model, head.specific_force, head.angular_rate, dt)
     other = replace(config, model=model, margin_otolith=mo, margin_canal=mc, margin_source=margin_source)
+    baseline = information_free_baseline(s_ref, head.time_s, other)  # the vehicle's: every run's
     algos = {}
     for res in results:
         s_sim = sensor_states(model, res.run.head_specific_force, res.run.head_angular_rate, dt)
@@ -710,7 +711,7 @@ def cross_model(results: list[AlgorithmResult], motion: VehicleMotion, config: S
             rows["otolith" if ch.startswith("oto") else "canal"][ch[-1]] = sc.as_dict()
         run = replace(res.run, s_ref=s_ref, s_sim=s_sim)
         rows["totals"] = organ_totals(scores, config.alpha, config.beta)
-        rows["objective"] = objective_of(replace(res, run=run, scores=scores), other)
+        rows["objective"] = objective_of(replace(res, run=run, scores=scores), other, baseline)
         algos[res.name] = rows
     return {"margins": {"otolith": mo, "canal": mc, "source": margin_source}, "output_unit": model.output_unit,
             "algorithms": algos}
@@ -747,8 +748,10 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
     algos: dict[str, Any] = {}
     # The vehicle's reference is every run's: one baseline for them all.
     baseline = information_free_baseline(results[0].run.s_ref, results[0].run.time_s, config)
+    unit = cue_thresholds(config.model)
     for res in results:
         totals = organ_totals(res.scores, config.alpha, config.beta)
+        cost = cue_cost_of(res, config)
         tilt_rate = np.abs(np.diff(res.run.tilt_rad, axis=0)).max() / (1.0 / config.rate_hz)
         # The whole rotation the head feels (tilt and rotational channels): the platform's rate.
         rotation_rate = float(np.linalg.norm(res.run.head_angular_rate, axis=1).max())
@@ -769,8 +772,8 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
             "peak_rotation_rate_deg_s": float(np.degrees(rotation_rate)),
             "indicators": _axis_rows(res),
             "totals": totals,
-            "objective": objective_of(res, config, baseline),
-            "cue_cost": cue_cost_of(res, config),
+            "objective": objective(cost, baseline.cost, baseline.floor),
+            "cue_cost": cost,
         }
     base = results[0]
     rows = []
@@ -796,7 +799,7 @@ def summary(results: list[AlgorithmResult], motion: VehicleMotion, motion_path: 
         "output_unit": config.model.output_unit,
         "margins": {"otolith": config.margin_otolith, "canal": config.margin_canal,
                     "source": MARGIN_SOURCES[config.margin_source]},
-        "objective_unit": {"otolith": cue_thresholds(config.model)[:3], "canal": cue_thresholds(config.model)[3:]},
+        "objective_unit": {"otolith": unit[:3], "canal": unit[3:]},
         "objective_baseline": baseline.as_dict(),
         "margin_warnings": margin_warnings(config.model, config.margin_otolith, config.margin_canal),
         "weights": {"alpha": config.alpha, "beta": config.beta},
