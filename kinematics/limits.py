@@ -361,6 +361,10 @@ class LimitSummary:
 
 
 _RMS_CHECKS = ("RMS force (continuous rating)", "RMS motor torque (continuous rating)")
+#: The checks of positions alone (of :func:`_checks`), which no interpolation between samples or
+#: rate of sampling changes at the samples themselves.
+POSITION_CHECKS = ("stroke (too short)", "stroke (too long)", "base joint angle", "top joint angle", "leg clearance",
+                   "shared-joint angle")
 
 
 def check_trajectory_blocks(

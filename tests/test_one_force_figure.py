@@ -68,6 +68,20 @@ def _legs_of(poses_csv: Path, out: Path) -> None:
     out.write_text("\n".join(rows) + "\n")
 
 
+def test_the_position_checks_are_checks_the_limits_make() -> None:
+    """ik refuses the position checks by line, the rest by time: their names are limits' own."""
+    from kinematics.limits import POSITION_CHECKS, _checks, check_trajectory
+
+    platform = load_platform(default_platform_path())
+    g = platform.geometry
+    rep = check_trajectory(np.array([0.0, 0.01, 0.02]), np.repeat(g.home_pose[None], 3, axis=0), g,
+                           platform.actuator, platform.joints)
+    names = {c[0] for c in _checks(rep.lengths_m, rep.leg_speed_m_s, rep.leg_accel_m_s2, rep.base_angle_rad,
+                                   rep.top_angle_rad, rep.clearance_m, rep.shared_angle_rad, rep.pairs,
+                                   rep.shared_pairs, g, platform.actuator, platform.joints)}
+    assert set(POSITION_CHECKS) <= names and not {"leg speed", "leg acceleration"} & set(POSITION_CHECKS)
+
+
 def test_akima_is_scipys() -> None:
     from scipy.interpolate import Akima1DInterpolator
 

@@ -20,7 +20,7 @@ from kinematics import (
     leg_lengths,
     scaled_condition,
 )
-from kinematics.limits import LimitSummary
+from kinematics.limits import POSITION_CHECKS, LimitSummary
 from kinematics.workspace import DOF_NAMES, load_sweep, single_dof_ranges
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
@@ -162,9 +162,8 @@ def check_played(time_s: FloatArray, poses: FloatArray, platform: Platform, samp
     through direct kinematics at their own samples), it is played as Akima's interpolant of its
     poses at the input's samples (:mod:`yterm_gen.compiler.interp`), resampled to the servo
     rate; speeds, accelerations, forces and torques are the differences of that at the servo
-    rate. ``ytgen kinematics ik`` and ``ytgen compile``
-    both report this, so the same motion gets the same figures and verdicts in every form
-    (docs/conventions.md, "The played trajectory").
+    rate. ``ytgen kinematics ik`` and ``ytgen compile`` both report this, so the same motion gets
+    the same figures and verdicts in every form (docs/conventions.md, "The played trajectory").
 
     Parameters
     ----------
@@ -210,10 +209,6 @@ def check_played(time_s: FloatArray, poses: FloatArray, platform: Platform, samp
 
     body = platform.moving_body(passenger) if dynamics else None
     return t, check_trajectory_blocks(t, poses_at, platform.geometry, platform.actuator, platform.joints, body)
-
-
-POSITION_CHECKS = ("stroke (too short)", "stroke (too long)", "base joint angle", "top joint angle", "leg clearance",
-                   "shared-joint angle")
 
 
 def check_poses(platform: Platform, traj: PoseTrajectory, sample_period_s: float, *, passenger: str = "max",
