@@ -287,7 +287,7 @@ def score(motion: str | Path | VehicleMotion, poses: str | Path | Sequence[str |
         (keyed by its stem).
     """
     from cueing.motion import VehicleMotion
-    from yterm_gen.cueing_run import summary
+    from yterm_gen.cueing_run import prepare_motion, summary
     from yterm_gen.score import entry_name, score_trajectory
     from yterm_gen.trajectories import read_poses
 
@@ -300,12 +300,13 @@ def score(motion: str | Path | VehicleMotion, poses: str | Path | Sequence[str |
         source = motion_path(motion)
         vehicle = load_motion(source)
     files = [Path(poses)] if isinstance(poses, (str, Path)) else [Path(p) for p in poses]
+    head = prepare_motion(vehicle, config)
     taken: set[str] = set()
     results = []
     for f in files:
         name = entry_name(f, taken)
         taken.add(name)
-        results.append(score_trajectory(vehicle, read_poses(f), config, plat, name))
+        results.append(score_trajectory(head, read_poses(f), config, plat, name))
     doc = summary(results, vehicle, source, config)
     doc["pose_files"] = {r.name: str(f) for r, f in zip(results, files, strict=True)}
     return Simulation(doc, results, config.model.output_unit, None)

@@ -58,11 +58,6 @@ CLASS_SHADES = (("false", "#d62728", 0.35, "false cue"), ("scaled", "#ff7f0e", 0
                 ("missing", "#9467bd", 0.25, "missing cue"), ("spurious", "#8c564b", 0.35, "spurious cue"))
 
 
-def _axis_margin(margin: float | list[float], k: int) -> float:
-    """Axis ``k``'s margin from one per organ or one per axis."""
-    return float(margin[k]) if isinstance(margin, (list, tuple, np.ndarray)) else float(margin)
-
-
 def _axes(margin: float | list[float]) -> str:
     """A margin as text: one number, or x, y, z."""
     if isinstance(margin, (list, tuple, np.ndarray)):
@@ -163,7 +158,7 @@ def simulate_report(doc: dict[str, Any], results: Sequence[Any]) -> str:
             panels = []
             for res in results:
                 items = sensor_state_items(res.run.time_s, res.run.s_ref[:, col], res.run.s_sim[:, col],
-                                           _axis_margin(margin, k),
+                                           float(margin[k]),
                                            "simulator (the panel's algorithm)")
                 panels.append(Panel(items, f"{prefix}_{axis} ({unit})", f"{res.name}: {organ.lower()} {axis}"))
             parts.append(figure(panels, xlabel="time (s)", legend=panels[0].items, alt=f"{organ} {axis}",

@@ -21,7 +21,7 @@ from cueing.simulator import CueingRun, pose_head_motion, stroke_use, stroke_use
 from cueing.vestibular import sensor_states
 from kinematics.trajectory import gradient
 from yterm_gen.compiler.interp import akima
-from yterm_gen.cueing_run import AlgorithmResult, SimulationConfig, prepare_motion, score_channels
+from yterm_gen.cueing_run import AlgorithmResult, SimulationConfig, score_channels
 from yterm_gen.errors import InputError, LimitError
 from yterm_gen.platform import Platform
 from yterm_gen.trajectories import PoseTrajectory
@@ -38,14 +38,15 @@ def entry_name(path: Path, taken: set[str]) -> str:
     return name
 
 
-def score_trajectory(motion: VehicleMotion, traj: PoseTrajectory, config: SimulationConfig, platform: Platform,
+def score_trajectory(head: VehicleMotion, traj: PoseTrajectory, config: SimulationConfig, platform: Platform,
                      name: str) -> AlgorithmResult:
     """Score one pose trajectory against a vehicle motion.
 
     Parameters
     ----------
-    motion : VehicleMotion
-        The vehicle motion at its reference point (as :func:`~yterm_gen.cueing_run.simulate` takes it).
+    head : VehicleMotion
+        The vehicle's motion at the head at the evaluation rate
+        (:func:`~yterm_gen.cueing_run.prepare_motion`, once for every trajectory scored on it).
     traj : PoseTrajectory
         Platform poses (absolute, base frame), time from the motion's start.
     config : SimulationConfig
@@ -76,12 +77,11 @@ def score_trajectory(motion: VehicleMotion, traj: PoseTrajectory, config: Simula
         v = report.violations[0]
         raise LimitError(f"{path}: line {traj.table.line_of(v.sample)}: {v.message()}; the trajectory leaves the "
                          "platform's limits and is not scored")
-    head = prepare_motion(motion, config)
     t = head.time_s
     lo, hi = float(traj.time_s[0]), float(traj.time_s[-1])
     half = 0.5 / config.rate_hz
     if lo > t[0] + half or hi < t[-1] - half:
-        raise InputError(f"{path}: the trajectory covers {lo:.3f}..{hi:.3f} s and the motion '{motion.name}' "
+        raise InputError(f"{path}: the trajectory covers {lo:.3f}..{hi:.3f} s and the motion '{head.name}' "
                          f"{t[0]:.3f}..{t[-1]:.3f} s; give poses over the whole motion, time from its start")
     poses = akima(traj.time_s, traj.poses, np.clip(t, lo, hi))
     dt = 1.0 / config.rate_hz
