@@ -1,10 +1,11 @@
-"""``ytgen tune-cueing``: cueing parameters searched on the thesis's indicators.
+"""``ytgen tune-cueing``: cueing parameters searched on the objective J that ranks cueings.
 
 The thesis's future work: tune the cueing parameters by the indicators instead of by hand. The
 objective, per training motion, is the one every ytgen figure ranks by
 (:func:`cueing.indicators.objective`, docs/cueing.md): the cue cost, continuous in the simulator's
 response and in perception thresholds, a reversed cue costing more than none, against the best
-cueing that knows nothing of the vehicle's time course (standing still or a held tilt). The search minimises it divided by the untuned parameters' value on that motion: 1.0 is the
+cueing that knows nothing of the vehicle's time course (standing still or a held tilt). The search
+minimises it divided by the untuned parameters' value on that motion: 1.0 is the
 starting point and lower is better. A run whose peak stroke use exceeds the ceiling is penalised in
 proportion to the excess; a run the platform's limits refuse counts as 10. Over the training
 motions the worst one leads (plus a tenth of the mean's change), so that one motion's large gain
@@ -83,8 +84,8 @@ def param_file_text(algorithm: str, base: Path, multipliers: dict[str, float], n
 
 
 def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platform: Platform,
-          param_file: Path | None, stills: dict[str, Baseline] | None = None) -> Score | None:
-    """Totals of one run, or None when the platform's limits refuse it. ``stills`` caches, per
+          param_file: Path | None, baselines: dict[str, Baseline] | None = None) -> Score | None:
+    """Totals of one run, or None when the platform's limits refuse it. ``baselines`` caches, per
     motion name, the best information-free cueing (the objective's divisor)."""
     cfg = replace(config, param_files={**config.param_files, algorithm: param_file})
     try:
@@ -94,13 +95,13 @@ def score(algorithm: str, motion: VehicleMotion, config: SimulationConfig, platf
     except (LimitError, InputError):
         return None
     t = organ_totals(res.scores, config.alpha, config.beta)
-    still = stills.get(motion.name) if stills is not None else None
-    if still is None:
-        still = information_free_baseline(res.run.s_ref, res.run.time_s, config)
-        if stills is not None:
-            stills[motion.name] = still
+    baseline = baselines.get(motion.name) if baselines is not None else None
+    if baseline is None:
+        baseline = information_free_baseline(res.run.s_ref, res.run.time_s, config)
+        if baselines is not None:
+            baselines[motion.name] = baseline
     return Score(t["otolith"]["MAG_TOTAL"], t["otolith"]["VAR_TOTAL"], t["canal"]["MAG_TOTAL"],
-                 t["canal"]["VAR_TOTAL"], float(res.stroke_use.max()), objective_of(res, config, still))
+                 t["canal"]["VAR_TOTAL"], float(res.stroke_use.max()), objective_of(res, config, baseline))
 
 
 #: One scoring task: algorithm, motion, settings, platform, the parameter file (a path, or a
@@ -111,16 +112,16 @@ ScoreTask = tuple[str, VehicleMotion, SimulationConfig, Platform, "Path | str", 
 def score_task(task: ScoreTask) -> tuple[Score | None, Baseline | None]:
     """Run one scoring task (where a :class:`~yterm_gen.parallel.TaskRunner` sends it); return
     the score and the objective's baseline on the motion."""
-    algorithm, motion, config, platform, param, still = task
-    stills = {} if still is None else {motion.name: still}
+    algorithm, motion, config, platform, param, baseline = task
+    baselines = {} if baseline is None else {motion.name: baseline}
     if isinstance(param, str):
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / f"{algorithm}.toml"
             path.write_text(param)
-            result = score(algorithm, motion, config, platform, path, stills)
+            result = score(algorithm, motion, config, platform, path, baselines)
     else:
-        result = score(algorithm, motion, config, platform, param, stills)
-    return result, stills.get(motion.name, still)
+        result = score(algorithm, motion, config, platform, param, baselines)
+    return result, baselines.get(motion.name, baseline)
 
 
 class _Budget(Exception):
@@ -286,15 +287,15 @@ def tune(algorithm: str, train: list[VehicleMotion], holdout: list[VehicleMotion
 
     runner = runner or TaskRunner(jobs=1)
     # Per motion: the objective's baseline, computed once, by the first tasks that run it.
-    stills: dict[str, Baseline] = {}
+    baselines: dict[str, Baseline] = {}
 
     def score_all_texts(params: list[Path | str], motions: list[VehicleMotion]) -> list[Score | None]:
         """Each parameter file on each motion (parameter-major), in one batch of tasks."""
-        tasks = [(algorithm, m, config, platform, param, stills.get(m.name)) for param in params for m in motions]
+        tasks = [(algorithm, m, config, platform, param, baselines.get(m.name)) for param in params for m in motions]
         out = runner.map(score_task, tasks)
-        for (_, m, *_rest), (_, still) in zip(tasks, out, strict=True):
-            if still is not None:
-                stills.setdefault(m.name, still)
+        for (_, m, *_rest), (_, baseline) in zip(tasks, out, strict=True):
+            if baseline is not None:
+                baselines.setdefault(m.name, baseline)
         return [s for s, _ in out]
 
     base_all = score_all_texts([base_file], train + holdout)

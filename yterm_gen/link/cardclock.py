@@ -72,11 +72,10 @@ class CardClock:
         """A reading of ``TIME`` made elsewhere (a streamed contour's polls read it with the
         ring's counters): ``ticks`` at host time ``host_s`` (the middle of its round trip). Raises
         :class:`CardReset` when the clock went back; returns ``ticks``."""
-        h = host_s
         if self.readings and ticks < self.readings[-1][1]:
             raise CardReset(f"the card's clock went back from {self.readings[-1][1]:.0f} to {ticks:.0f} ticks during "
                             "the run: the card was reset or powered up again behind the link")
-        self.readings.append((h, ticks))
+        self.readings.append((host_s, ticks))
         self._ratio = self._measured_ratio()
         return ticks
 
