@@ -546,3 +546,36 @@ def test_a_damaged_record_is_never_played_wrong_or_twice(streamed: Any, case: st
         assert out["run"]["feed"]["retries"] >= 1
     if case == "counter":
         assert out["run"]["feed"]["corrections"] >= 1
+
+
+def test_the_heartbeat_keeps_its_pace_across_the_end_of_the_feed(streamed: Any) -> None:
+    """The feed sends the heartbeat while it writes; when it has written the last record the run's
+    own loop takes over. It keeps the pace from the feed's last heartbeat, not from the moment it
+    took over: no gap between two heartbeats is longer than the interval (at an emulator's --speed
+    10 a gap of twice it is longer than the card's watchdog)."""
+    from yterm_gen.link.run import HEARTBEAT_S
+
+    model, client = _homed("handover")
+    sent: list[tuple[float, str]] = []
+    send, send_lines = client.send, client.send_lines
+
+    def one(line: str, *args: Any, **kw: Any) -> Any:
+        sent.append((model.sample * model.dt, line))
+        return send(line, *args, **kw)
+
+    def many(lines: Any, *args: Any, **kw: Any) -> Any:
+        lines = list(lines)
+        sent.extend((model.sample * model.dt, line) for line in lines)
+        return send_lines(lines, *args, **kw)
+
+    client.send, client.send_lines = one, many  # type: ignore[method-assign]
+    out = _run(client, model, streamed)
+    assert out["status"] == "done", out["run"]
+    beats = [t for t, line in sent if "YHB=" in line]
+    start = next(t for t, line in sent if "YRW=" in line)  # the feed's first record
+    end = max(t for t, line in sent if "YRW=" in line)  # the feed's last record
+    during = np.diff([t for t in beats if start < t <= end])
+    across = min(t for t in beats if t > end) - max(t for t in beats if t <= end)
+    # Measured: 0.21 s across (the interval and a line); 0.40 s when the loop counted the interval
+    # from the moment it took over, which at --speed 10 is twice the card's watchdog.
+    assert during.size > 10 and across <= HEARTBEAT_S + 0.05, (across, during.max())

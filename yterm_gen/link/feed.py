@@ -196,6 +196,11 @@ class Feeder:
             return True
         return False
 
+    @property
+    def last_beat(self) -> float:
+        """Host time of the last heartbeat the feed sent: the run's loop keeps the pace from it."""
+        return self._beat
+
     def _line(self, line: str) -> str:
         """The line with the heartbeat added when one is due."""
         return line + ";" + self.heartbeat if self._beat_due() else line

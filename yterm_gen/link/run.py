@@ -526,7 +526,7 @@ def run_program(client: CardClient, manifest_path: Path, *, confirm: Callable[[]
                     feed = _feed(client, records, manifest, record, heartbeat, capture, clock, card_clock, feed_stall,
                                  feeders,
                                  (lambda fed: progress(clock() - t_start, expected)) if progress else None)
-                    beat = clock()
+                    beat = feeders[-1].last_beat  # the pace goes on from the feed's last heartbeat
                     continue
                 # The watchdog counts the card's seconds: a heartbeat at least every 0.6 of it in
                 # card time (an emulator at --speed 10 runs ten per host second), and never more
